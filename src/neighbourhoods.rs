@@ -1,0 +1,262 @@
+//! Neighbourhoods of material points, METHOD.md sections 3 and 5: for each material point the
+//! nodes of its own body within its LME support radius, plus the nodes of other bodies within
+//! the contact radius (seizing contact); and, transposed, for each node the (material point,
+//! slot) pairs that use it, so that nodal sums are race-free gathers (deterministic for any
+//! thread count).
+//!
+//! Two spatial indices answer the fixed-radius queries: a uniform cell list (default, faster on
+//! the near-uniform clouds of OTM) and an R*-tree (rstar), kept for irregular clouds and as a
+//! cross-check. Both give identical neighbourhoods (sorted by node index).
+
+use nalgebra::Vector3;
+use rayon::prelude::*;
+use rstar::primitives::GeomWithData;
+use rstar::RTree;
+
+/// Which spatial index answers the range queries.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SearchBackend {
+    #[default]
+    CellList,
+    RTree,
+}
+
+/// Fixed-radius range search over a set of nodes.
+pub trait NodeIndex: Sync {
+    /// Append to `out` the indices of the nodes within `radius` of `x` (any order).
+    fn within(&self, x: &Vector3<f64>, radius: f64, out: &mut Vec<u32>);
+}
+
+/// A uniform grid of cells over the nodes' bounding box, nodes sorted by cell.
+pub struct CellList {
+    origin: Vector3<f64>,
+    inv_cell: f64,
+    dims: [usize; 3],
+    cell_start: Vec<u32>,
+    sorted: Vec<(Vector3<f64>, u32)>,
+}
+
+impl CellList {
+    /// Build with cells of about `cell_size` (enlarged if the grid would have more than about
+    /// four cells per node).
+    pub fn new(positions: &[Vector3<f64>], cell_size: f64) -> Self {
+        let (mut lo, mut hi) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
+        for p in positions {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        if positions.is_empty() {
+            lo = Vector3::zeros();
+            hi = Vector3::zeros();
+        }
+        let extent = hi - lo;
+        let mut cell = cell_size.max(1e-300);
+        let max_cells = 4.0 * positions.len().max(1) as f64 + 64.0;
+        let count = |c: f64| (0..3).map(|i| (extent[i] / c).floor() + 1.0).product::<f64>();
+        while count(cell) > max_cells {
+            cell *= 1.25;
+        }
+        let dims = [0, 1, 2].map(|i| (extent[i] / cell).floor() as usize + 1);
+        let inv_cell = 1.0 / cell;
+        let cell_of = |p: &Vector3<f64>| {
+            let c = [0, 1, 2].map(|i| (((p[i] - lo[i]) * inv_cell) as usize).min(dims[i] - 1));
+            c[0] + dims[0] * (c[1] + dims[1] * c[2])
+        };
+        let n_cells = dims[0] * dims[1] * dims[2];
+        let mut cell_start = vec![0u32; n_cells + 1];
+        let cells: Vec<usize> = positions.iter().map(cell_of).collect();
+        for &c in &cells {
+            cell_start[c + 1] += 1;
+        }
+        for c in 0..n_cells {
+            cell_start[c + 1] += cell_start[c];
+        }
+        let mut fill = cell_start.clone();
+        let mut sorted = vec![(Vector3::zeros(), 0u32); positions.len()];
+        for (i, &c) in cells.iter().enumerate() {
+            sorted[fill[c] as usize] = (positions[i], i as u32);
+            fill[c] += 1;
+        }
+        Self { origin: lo, inv_cell, dims, cell_start, sorted }
+    }
+}
+
+impl NodeIndex for CellList {
+    fn within(&self, x: &Vector3<f64>, radius: f64, out: &mut Vec<u32>) {
+        let r2 = radius * radius;
+        let range = |i: usize| {
+            let lo = ((x[i] - radius - self.origin[i]) * self.inv_cell).floor();
+            let hi = ((x[i] + radius - self.origin[i]) * self.inv_cell).floor();
+            let max = self.dims[i] as f64 - 1.0;
+            if hi < 0.0 || lo > max {
+                None
+            } else {
+                Some((lo.max(0.0) as usize, hi.min(max) as usize))
+            }
+        };
+        let (Some((x0, x1)), Some((y0, y1)), Some((z0, z1))) = (range(0), range(1), range(2)) else {
+            return;
+        };
+        for k in z0..=z1 {
+            for j in y0..=y1 {
+                let row = self.dims[0] * (j + self.dims[1] * k);
+                let (start, end) = (self.cell_start[row + x0] as usize, self.cell_start[row + x1 + 1] as usize);
+                for (p, id) in &self.sorted[start..end] {
+                    if (p - x).norm_squared() <= r2 {
+                        out.push(*id);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// R*-tree over the nodes (rstar).
+pub struct NodeTree(RTree<GeomWithData<[f64; 3], u32>>);
+
+impl NodeTree {
+    pub fn new(positions: &[Vector3<f64>]) -> Self {
+        let items = positions.iter().enumerate().map(|(i, p)| GeomWithData::new([p.x, p.y, p.z], i as u32)).collect();
+        Self(RTree::bulk_load(items))
+    }
+}
+
+impl NodeIndex for NodeTree {
+    fn within(&self, x: &Vector3<f64>, radius: f64, out: &mut Vec<u32>) {
+        // rstar takes the squared radius.
+        out.extend(self.0.locate_within_distance([x.x, x.y, x.z], radius * radius).map(|g| g.data));
+    }
+}
+
+/// What the neighbourhoods are built from.
+#[derive(Clone, Copy)]
+pub struct NeighbourQuery<'a> {
+    pub node_position: &'a [Vector3<f64>],
+    pub node_body: &'a [u32],
+    pub point_position: &'a [Vector3<f64>],
+    pub point_body: &'a [u32],
+    /// LME support radius of each material point (own-body nodes).
+    pub support_radius: &'a [f64],
+    /// Nodes of other bodies join within this radius (0 = no contact).
+    pub contact_radius: f64,
+}
+
+/// Material-point -> node pairs (CSR), and their node -> pair transpose.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Neighbourhoods {
+    /// Pairs of material point p are `point_offsets[p]..point_offsets[p + 1]`.
+    pub point_offsets: Vec<u32>,
+    /// The node of each pair, increasing within a material point.
+    pub pair_node: Vec<u32>,
+    /// Pairs of node a are listed at `node_offsets[a]..node_offsets[a + 1]` of `node_pairs`.
+    pub node_offsets: Vec<u32>,
+    /// Pair indices by node, increasing (hence by material point).
+    pub node_pairs: Vec<u32>,
+}
+
+/// Material points per parallel chunk: large enough to amortise, small enough to balance.
+const CHUNK: usize = 256;
+
+impl Neighbourhoods {
+    /// Build from scratch with the chosen backend (in parallel over material points).
+    pub fn build(query: &NeighbourQuery, backend: SearchBackend) -> Self {
+        let typical = median(query.support_radius).max(query.contact_radius);
+        match backend {
+            SearchBackend::CellList => Self::build_with(query, &CellList::new(query.node_position, typical)),
+            SearchBackend::RTree => Self::build_with(query, &NodeTree::new(query.node_position)),
+        }
+    }
+
+    /// Build with a given index.
+    pub fn build_with(query: &NeighbourQuery, index: &impl NodeIndex) -> Self {
+        let n_points = query.point_position.len();
+        let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n_points.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let range = c * CHUNK..((c + 1) * CHUNK).min(n_points);
+                let mut counts = Vec::with_capacity(range.len());
+                let mut nodes = Vec::with_capacity(range.len() * 64);
+                let mut candidates = Vec::with_capacity(256);
+                for p in range {
+                    let own = query.point_body[p];
+                    let x = &query.point_position[p];
+                    let support = query.support_radius[p];
+                    let (s2, c2) = (support * support, query.contact_radius * query.contact_radius);
+                    candidates.clear();
+                    index.within(x, support.max(query.contact_radius), &mut candidates);
+                    candidates.sort_unstable();
+                    let before = nodes.len();
+                    nodes.extend(candidates.iter().copied().filter(|&a| {
+                        let d2 = (query.node_position[a as usize] - x).norm_squared();
+                        if query.node_body[a as usize] == own {
+                            d2 <= s2
+                        } else {
+                            d2 <= c2
+                        }
+                    }));
+                    counts.push((nodes.len() - before) as u32);
+                }
+                (counts, nodes)
+            })
+            .collect();
+        let total: usize = chunks.iter().map(|c| c.1.len()).sum();
+        let mut point_offsets = Vec::with_capacity(n_points + 1);
+        let mut pair_node = Vec::with_capacity(total);
+        point_offsets.push(0u32);
+        for (counts, nodes) in chunks {
+            for n in counts {
+                point_offsets.push(point_offsets.last().unwrap() + n);
+            }
+            pair_node.extend(nodes);
+        }
+        let (node_offsets, node_pairs) = transpose(&pair_node, query.node_position.len());
+        Self { point_offsets, pair_node, node_offsets, node_pairs }
+    }
+
+    /// Pair indices of material point `p`.
+    pub fn pairs(&self, p: usize) -> std::ops::Range<usize> {
+        self.point_offsets[p] as usize..self.point_offsets[p + 1] as usize
+    }
+
+    /// Nodes of material point `p`.
+    pub fn nodes_of(&self, p: usize) -> &[u32] {
+        &self.pair_node[self.pairs(p)]
+    }
+
+    /// Pair indices that use node `a`.
+    pub fn pairs_of_node(&self, a: usize) -> &[u32] {
+        &self.node_pairs[self.node_offsets[a] as usize..self.node_offsets[a + 1] as usize]
+    }
+
+    pub fn pair_count(&self) -> usize {
+        self.pair_node.len()
+    }
+}
+
+/// Counting-sort transpose of the pair -> node map.
+fn transpose(pair_node: &[u32], n_nodes: usize) -> (Vec<u32>, Vec<u32>) {
+    let mut offsets = vec![0u32; n_nodes + 1];
+    for &a in pair_node {
+        offsets[a as usize + 1] += 1;
+    }
+    for a in 0..n_nodes {
+        offsets[a + 1] += offsets[a];
+    }
+    let mut fill = offsets.clone();
+    let mut pairs = vec![0u32; pair_node.len()];
+    for (k, &a) in pair_node.iter().enumerate() {
+        pairs[fill[a as usize] as usize] = k as u32;
+        fill[a as usize] += 1;
+    }
+    (offsets, pairs)
+}
+
+fn median(values: &[f64]) -> f64 {
+    if values.is_empty() {
+        return 1.0;
+    }
+    let mut v: Vec<f64> = values.iter().step_by((values.len() / 1024).max(1)).copied().collect();
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}

@@ -1,0 +1,208 @@
+//! Hyperelastic models: Hencky (quadratic in the logarithmic strain) and compressible
+//! neo-Hookean. Neither dissipates, so the incremental energy is the strain energy.
+
+use crate::error::require_positive;
+use crate::kinematics::{from_principal, jacobian, log_principal_stretches};
+use crate::{InternalState, Material, MaterialError, Update};
+use nalgebra::{Matrix3, Vector3};
+
+/// Isotropic elastic constants from Young's modulus and Poisson's ratio.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ElasticModuli {
+    /// Shear modulus `mu = E / (2 (1 + nu))`.
+    pub shear: f64,
+    /// Bulk modulus `K = E / (3 (1 - 2 nu))`.
+    pub bulk: f64,
+}
+
+impl ElasticModuli {
+    /// Moduli from `E > 0` and `-1 < nu < 1/2`, with named errors otherwise.
+    pub fn from_young_poisson(youngs_modulus: f64, poisson_ratio: f64) -> Result<Self, MaterialError> {
+        require_positive("youngs_modulus", youngs_modulus)?;
+        if !(poisson_ratio > -1.0 && poisson_ratio < 0.5) {
+            return Err(MaterialError::Parameter {
+                name: "poisson_ratio",
+                value: poisson_ratio,
+                reason: "must lie in (-1, 0.5)",
+            });
+        }
+        Ok(Self {
+            shear: youngs_modulus / (2.0 * (1.0 + poisson_ratio)),
+            bulk: youngs_modulus / (3.0 * (1.0 - 2.0 * poisson_ratio)),
+        })
+    }
+
+    /// Lamé's first parameter `lambda = K - 2 mu / 3`.
+    pub fn lame(&self) -> f64 {
+        self.bulk - 2.0 * self.shear / 3.0
+    }
+
+    /// P-wave modulus `K + 4 mu / 3`.
+    pub fn p_wave(&self) -> f64 {
+        self.bulk + 4.0 * self.shear / 3.0
+    }
+}
+
+/// Hencky elasticity: `W = mu |dev e|^2 + K/2 (tr e)^2` with `e = log V`; the Kirchhoff
+/// stress is `tau = 2 mu dev e + K tr(e) I` and `P = tau F^{-T}`.
+#[derive(Clone, Debug)]
+pub struct Hencky {
+    pub density: f64,
+    pub moduli: ElasticModuli,
+}
+
+impl Hencky {
+    /// A Hencky solid; every parameter is checked and named in the error.
+    pub fn new(density: f64, youngs_modulus: f64, poisson_ratio: f64) -> Result<Self, MaterialError> {
+        require_positive("density", density)?;
+        Ok(Self { density, moduli: ElasticModuli::from_young_poisson(youngs_modulus, poisson_ratio)? })
+    }
+
+    /// Principal Kirchhoff stresses and strain energy for principal log strains `e`.
+    pub fn principal_kirchhoff(&self, e: &Vector3<f64>) -> (Vector3<f64>, f64) {
+        let theta = e.sum();
+        let dev = e.map(|ei| ei - theta / 3.0);
+        let tau = dev * (2.0 * self.moduli.shear) + Vector3::repeat(self.moduli.bulk * theta);
+        let energy = self.moduli.shear * dev.norm_squared() + 0.5 * self.moduli.bulk * theta * theta;
+        (tau, energy)
+    }
+}
+
+impl Material for Hencky {
+    fn density(&self) -> f64 {
+        self.density
+    }
+
+    fn update(&self, f: &Matrix3<f64>, state: &InternalState, _step: f64) -> Result<Update, MaterialError> {
+        let j = jacobian(f)?;
+        let (e, n) = log_principal_stretches(f);
+        let (tau, energy) = self.principal_kirchhoff(&e);
+        let kirchhoff = from_principal(&tau, &n);
+        let f_inv_t = f.try_inverse().ok_or(MaterialError::Inadmissible { determinant: j })?.transpose();
+        Ok(Update {
+            first_piola: kirchhoff * f_inv_t,
+            cauchy: kirchhoff / j,
+            state: *state,
+            stored_energy: energy,
+            dissipated_energy: 0.0,
+            plastic_power: 0.0,
+            wave_speed: (self.moduli.p_wave() / (self.density / j)).sqrt(),
+        })
+    }
+
+    fn reference_wave_speed(&self, _temperature: f64) -> f64 {
+        (self.moduli.p_wave() / self.density).sqrt()
+    }
+}
+
+/// Compressible neo-Hookean solid: `W = mu/2 (tr C - 3 - 2 ln J) + lambda/2 (ln J)^2`,
+/// `P = mu (F - F^{-T}) + lambda ln(J) F^{-T}`.
+#[derive(Clone, Debug)]
+pub struct NeoHookean {
+    pub density: f64,
+    pub moduli: ElasticModuli,
+}
+
+impl NeoHookean {
+    /// A neo-Hookean solid; every parameter is checked and named in the error.
+    pub fn new(density: f64, youngs_modulus: f64, poisson_ratio: f64) -> Result<Self, MaterialError> {
+        require_positive("density", density)?;
+        Ok(Self { density, moduli: ElasticModuli::from_young_poisson(youngs_modulus, poisson_ratio)? })
+    }
+}
+
+impl Material for NeoHookean {
+    fn density(&self) -> f64 {
+        self.density
+    }
+
+    fn update(&self, f: &Matrix3<f64>, state: &InternalState, _step: f64) -> Result<Update, MaterialError> {
+        let j = jacobian(f)?;
+        let mu = self.moduli.shear;
+        let lambda = self.moduli.lame();
+        let ln_j = j.ln();
+        let f_inv_t = f.try_inverse().ok_or(MaterialError::Inadmissible { determinant: j })?.transpose();
+        let first_piola = (f - f_inv_t) * mu + f_inv_t * (lambda * ln_j);
+        let energy = 0.5 * mu * (f.norm_squared() - 3.0 - 2.0 * ln_j) + 0.5 * lambda * ln_j * ln_j;
+        // The tangent's dilatational modulus grows as lambda + 2 (mu - lambda ln J) / J^2 ... use
+        // the larger of the reference and current estimates so the stable step stays safe.
+        let current = (lambda + 2.0 * (mu - lambda * ln_j).max(mu)) / j;
+        Ok(Update {
+            cauchy: first_piola * f.transpose() / j,
+            first_piola,
+            state: *state,
+            stored_energy: energy,
+            dissipated_energy: 0.0,
+            plastic_power: 0.0,
+            wave_speed: (current.max(self.moduli.p_wave()) / (self.density / j)).sqrt(),
+        })
+    }
+
+    fn reference_wave_speed(&self, _temperature: f64) -> f64 {
+        (self.moduli.p_wave() / self.density).sqrt()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn energy_derivative_check<M: Material>(m: &M, f: &Matrix3<f64>) {
+        let s = InternalState::virgin(298.0);
+        let p = m.update(f, &s, 1e-6).unwrap().first_piola;
+        let eps = 1e-6;
+        for i in 0..3 {
+            for k in 0..3 {
+                let mut fp = *f;
+                fp[(i, k)] += eps;
+                let mut fm = *f;
+                fm[(i, k)] -= eps;
+                let d = (m.update(&fp, &s, 1e-6).unwrap().stored_energy
+                    - m.update(&fm, &s, 1e-6).unwrap().stored_energy)
+                    / (2.0 * eps);
+                assert_relative_eq!(p[(i, k)], d, max_relative = 1e-6, epsilon = 1e-6 * p.norm());
+            }
+        }
+    }
+
+    fn sample_f() -> Matrix3<f64> {
+        Matrix3::new(1.1, 0.05, -0.02, 0.03, 0.95, 0.04, -0.01, 0.02, 1.02)
+    }
+
+    #[test]
+    fn hencky_stress_is_energy_derivative() {
+        energy_derivative_check(&Hencky::new(7800.0, 200e9, 0.3).unwrap(), &sample_f());
+    }
+
+    #[test]
+    fn neo_hookean_stress_is_energy_derivative() {
+        energy_derivative_check(&NeoHookean::new(7800.0, 200e9, 0.3).unwrap(), &sample_f());
+    }
+
+    #[test]
+    fn reference_state_is_stress_free() {
+        let s = InternalState::virgin(298.0);
+        for m in [&Hencky::new(1.0, 1.0, 0.3).unwrap() as &dyn Material, &NeoHookean::new(1.0, 1.0, 0.3).unwrap()] {
+            let u = m.update(&Matrix3::identity(), &s, 1.0).unwrap();
+            assert!(u.first_piola.norm() < 1e-15 && u.stored_energy.abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn bad_parameters_are_named() {
+        let e = Hencky::new(1.0, -1.0, 0.3).unwrap_err();
+        assert!(e.to_string().contains("youngs_modulus"));
+        let e = NeoHookean::new(1.0, 1.0, 0.5).unwrap_err();
+        assert!(e.to_string().contains("poisson_ratio"));
+        let e = Hencky::new(0.0, 1.0, 0.3).unwrap_err();
+        assert!(e.to_string().contains("density"));
+    }
+
+    #[test]
+    fn inverted_element_is_an_error() {
+        let m = Hencky::new(1.0, 1.0, 0.3).unwrap();
+        let f = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -0.5));
+        assert!(matches!(m.update(&f, &InternalState::virgin(298.0), 1.0), Err(MaterialError::Inadmissible { .. })));
+    }
+}

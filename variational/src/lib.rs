@@ -1,0 +1,78 @@
+//! Variational constitutive updates for finite-deformation solids.
+//!
+//! Every model is an energy first: a material-point update receives the new deformation
+//! gradient `F_{k+1}`, the internal state at `t_k` and the step `h`, and returns the first
+//! Piola stress `P = dW_k/dF`, the Cauchy stress, the new internal state and the incremental
+//! energy `W_k(F_{k+1})` split into stored (free) energy and dissipated work
+//! (Ortiz & Stainier 1999). Elastic models dissipate nothing and `W_k` is the strain energy.
+//!
+//! The crate stands alone: it knows nothing of nodes, shape functions or time integration.
+
+pub mod elastic;
+pub mod error;
+pub mod kinematics;
+
+pub use elastic::{Hencky, NeoHookean};
+pub use error::MaterialError;
+
+use nalgebra::Matrix3;
+
+/// Internal variables a material point carries between steps (all models share one layout,
+/// so that the solver can store them as flat arrays; elastic models leave them untouched).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InternalState {
+    /// Plastic part of the deformation gradient, `F = F^e F^p`, `det F^p = 1`.
+    pub plastic_deformation: Matrix3<f64>,
+    /// Equivalent (accumulated) plastic strain `eps_p`.
+    pub plastic_strain: f64,
+    /// Absolute temperature `T` (K).
+    pub temperature: f64,
+}
+
+impl InternalState {
+    /// The virgin state at temperature `T`: `F^p = I`, `eps_p = 0`.
+    pub fn virgin(temperature: f64) -> Self {
+        Self { plastic_deformation: Matrix3::identity(), plastic_strain: 0.0, temperature }
+    }
+}
+
+/// Result of one material-point update, per unit reference volume.
+#[derive(Clone, Debug)]
+pub struct Update {
+    /// First Piola-Kirchhoff stress `P = dW_k/dF`.
+    pub first_piola: Matrix3<f64>,
+    /// Cauchy stress `sigma = P F^T / det F`.
+    pub cauchy: Matrix3<f64>,
+    /// Internal state at `t_{k+1}` (commit only once the step is accepted).
+    pub state: InternalState,
+    /// Stored (free) energy density at `t_{k+1}`.
+    pub stored_energy: f64,
+    /// Work dissipated over the step, per unit reference volume.
+    pub dissipated_energy: f64,
+    /// Plastic power per unit reference volume (dissipated work / h).
+    pub plastic_power: f64,
+    /// Current dilatational wave speed `sqrt((K + 4G/3) / rho)` (m/s) for the stable step.
+    pub wave_speed: f64,
+}
+
+/// A material-point constitutive update derived from an incremental energy `W_k(F)`.
+pub trait Material: Send + Sync + std::fmt::Debug {
+    /// Mass density in the reference configuration (kg/m^3).
+    fn density(&self) -> f64;
+
+    /// The state a material point starts from at temperature `T`.
+    fn initial_state(&self, temperature: f64) -> InternalState {
+        InternalState::virgin(temperature)
+    }
+
+    /// Minimise the incremental energy at `F_{k+1}` from `state` over a step `h`.
+    fn update(
+        &self,
+        deformation_gradient: &Matrix3<f64>,
+        state: &InternalState,
+        step: f64,
+    ) -> Result<Update, MaterialError>;
+
+    /// Dilatational wave speed in the undeformed state at temperature `T`.
+    fn reference_wave_speed(&self, temperature: f64) -> f64;
+}
