@@ -519,15 +519,17 @@ fn flatten(table: &toml::Table, prefix: String, out: &mut Vec<Override>) {
 }
 
 /// Set `o.path` in `table`. Arrays of tables (bodies, materials, boundary) are addressed by
-/// the `name` of an entry or by index. The parent of the key must exist; the key itself may be
-/// new only if the schema knows it (checked when the table is deserialised).
+/// the `name` of an entry or by index, which must exist. Keys and tables may be new only if the
+/// schema knows them (checked when the table is deserialised, which names the unknown key).
 fn apply_override(table: &mut toml::Table, o: &Override) -> Result<(), String> {
     let segments: Vec<&str> = o.path.split('.').collect();
     let mut current = table;
     let mut i = 0;
     while i + 1 < segments.len() {
         let seg = segments[i];
-        let entry = current.get_mut(seg).ok_or_else(|| format!("no key `{seg}` in `{}`", segments[..i].join(".")))?;
+        // An absent section with defaults (e.g. [solver]) is created; the schema check rejects
+        // any that does not exist.
+        let entry = current.entry(seg.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
         current = match entry {
             toml::Value::Table(t) => t,
             toml::Value::Array(items) => {

@@ -123,7 +123,7 @@ pub fn discretise(
                 if *quarter {
                     half.iter().map(|s| c + s).collect()
                 } else {
-                    half.iter().rev().skip(1).map(|s| c - s).chain(half.iter().map(|s| c + s)).collect()
+                    half[1..].iter().rev().map(|s| c - s).chain(half.iter().map(|s| c + s)).collect()
                 }
             };
             let z = grids::uniform_coordinates(center[2] - thickness / 2.0, center[2] + thickness / 2.0, spacing);

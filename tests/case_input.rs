@@ -1,0 +1,111 @@
+//! The case-file contract: strict parsing, overrides and levels, and errors that name the
+//! file, the key and the line (shared/CASE_FORMAT.md). Each bad input states the message it
+//! must produce.
+
+use otm_var::case::{LoadedCase, Override};
+use std::path::PathBuf;
+
+const BASE: &str = r#"[run]
+name = "t"
+end_time = 1e-5
+output_interval = 1e-6
+
+[[materials]]
+name = "steel"
+model = "hencky"
+density = 7800.0
+youngs_modulus = 200e9
+poisson_ratio = 0.3
+
+[[bodies]]
+name = "block"
+material = "steel"
+geometry = { kind = "box", min = [0.0, 0.0, 0.0], max = [0.01, 0.01, 0.01] }
+spacing = 1e-3
+
+[levels.coarse]
+"bodies.block.spacing" = 2e-3
+
+[levels.fine]
+bodies.block.spacing = 0.5e-3
+"#;
+
+fn load(text: &str, level: Option<&str>, overrides: &[&str]) -> Result<LoadedCase, otm_var::case::CaseError> {
+    let overrides: Vec<Override> = overrides.iter().map(|o| Override::parse(o).unwrap()).collect();
+    LoadedCase::from_text(text.to_string(), PathBuf::from("cases/t.toml"), PathBuf::from("cases"), level, &overrides)
+}
+
+#[test]
+fn base_case_parses_with_defaults() {
+    let c = load(BASE, None, &[]).unwrap().case;
+    assert_eq!(c.solver.cfl, 0.3);
+    assert_eq!(c.solver.gamma, 1.8);
+    assert_eq!(c.bodies[0].spacing, 1e-3);
+}
+
+#[test]
+fn levels_and_overrides_apply() {
+    assert_eq!(load(BASE, Some("coarse"), &[]).unwrap().case.bodies[0].spacing, 2e-3);
+    assert_eq!(load(BASE, Some("fine"), &[]).unwrap().case.bodies[0].spacing, 0.5e-3);
+    let c = load(BASE, Some("coarse"), &["bodies.block.velocity=[0,0,-300]", "solver.cfl=0.2"]).unwrap().case;
+    assert_eq!(c.bodies[0].velocity, [0.0, 0.0, -300.0]);
+    assert_eq!(c.solver.cfl, 0.2);
+    assert_eq!(c.bodies[0].spacing, 2e-3);
+}
+
+/// (mutation of BASE, substring the error must contain)
+fn bad_inputs() -> Vec<(String, &'static str)> {
+    vec![
+        (
+            BASE.replace("spacing = 1e-3", "spacing = 1e-3\nspcing = 2"),
+            "t.toml:18: key `bodies[0].spcing`: unknown field `spcing`",
+        ),
+        (
+            BASE.replace("density = 7800.0", "density = -7800.0"),
+            "t.toml:9: key `materials[0].density`: must be positive",
+        ),
+        (
+            BASE.replace("poisson_ratio = 0.3", "poisson_ratio = 0.5"),
+            "t.toml:11: key `materials[0].poisson_ratio`: must lie in (-1, 0.5)",
+        ),
+        (
+            BASE.replace("material = \"steel\"", "material = \"steal\""),
+            "t.toml:15: key `bodies[0].material`: no material named `steal`",
+        ),
+        (BASE.replace("end_time = 1e-5", "end_time = 0.0"), "t.toml:3: key `run.end_time`: must be positive"),
+        (BASE.replace("end_time = 1e-5", "end_time = \"soon\""), "t.toml:3: key `run.end_time`: invalid type: string"),
+        (BASE.replace("kind = \"box\"", "kind = \"blob\""), "t.toml:16: key `bodies[0].geometry"),
+        (
+            BASE.replace("spacing = 1e-3", "spacing = 1e-9"),
+            "key `bodies[0].spacing`: would create about 1.00e21 material points",
+        ),
+        (BASE.replace("[run]", "[run\n"), "t.toml:1: TOML syntax"),
+        (
+            BASE.replace("model = \"hencky\"", "model = \"j2-thermoviscoplastic\""),
+            "t.toml:6: key `materials[0]`: model j2-thermoviscoplastic needs `yield_stress`",
+        ),
+        (
+            BASE.replace("[[bodies]]\nname = \"block\"", "[[bodies]]\nname = \"block\"\n[[bodies]]\nname = \"block\""),
+            "t.toml",
+        ),
+    ]
+}
+
+#[test]
+fn bad_inputs_name_file_key_and_line() {
+    for (text, expected) in bad_inputs() {
+        let e = load(&text, None, &[]).expect_err(expected).to_string();
+        assert!(e.contains(expected), "expected `{expected}` in `{e}`");
+    }
+}
+
+#[test]
+fn bad_overrides_and_levels_are_errors() {
+    let e = load(BASE, None, &["bodies.shell.spacing=1e-3"]).unwrap_err().to_string();
+    assert!(e.contains("no entry `shell` in `bodies`"), "{e}");
+    let e = load(BASE, None, &["solver.nonsense=1"]).unwrap_err().to_string();
+    assert!(e.contains("unknown field `nonsense`"), "{e}");
+    let e = load(BASE, Some("huge"), &[]).unwrap_err().to_string();
+    assert!(e.contains("no level `huge`") && e.contains("coarse, fine"), "{e}");
+    assert!(Override::parse("novalue").is_err());
+}

@@ -1,0 +1,102 @@
+//! Neighbourhoods equal a brute-force search, for both spatial indices, with two bodies in
+//! contact range; the node -> pair transpose lists exactly the same pairs.
+
+use nalgebra::Vector3;
+use otm_var::neighbourhoods::{NeighbourQuery, Neighbourhoods, SearchBackend};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+fn brute_force(q: &NeighbourQuery) -> Vec<Vec<u32>> {
+    (0..q.point_position.len())
+        .map(|p| {
+            (0..q.node_position.len() as u32)
+                .filter(|&a| {
+                    let d = (q.node_position[a as usize] - q.point_position[p]).norm();
+                    if q.node_body[a as usize] == q.point_body[p] {
+                        d <= q.support_radius[p]
+                    } else {
+                        d <= q.contact_radius
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn both_backends_equal_brute_force() {
+    let mut rng = StdRng::seed_from_u64(11);
+    for trial in 0..4 {
+        let n_nodes = 3000;
+        let n_points = 2000;
+        let node_position: Vec<Vector3<f64>> =
+            (0..n_nodes).map(|_| Vector3::from_fn(|_, _| rng.random_range(0.0..1.0))).collect();
+        // Two bodies split by the plane x = 0.5, so contact pairs exist across it.
+        let node_body: Vec<u32> = node_position.iter().map(|x| (x.x > 0.5) as u32).collect();
+        let point_position: Vec<Vector3<f64>> =
+            (0..n_points).map(|_| Vector3::from_fn(|_, _| rng.random_range(-0.05..1.05))).collect();
+        let point_body: Vec<u32> = point_position.iter().map(|x| (x.x > 0.5) as u32).collect();
+        // Graded radii, as a graded plate gives.
+        let support_radius: Vec<f64> =
+            point_position.iter().map(|x| 0.05 + 0.1 * x.y * (trial as f64 + 1.0) / 4.0).collect();
+        let q = NeighbourQuery {
+            node_position: &node_position,
+            node_body: &node_body,
+            point_position: &point_position,
+            point_body: &point_body,
+            support_radius: &support_radius,
+            contact_radius: 0.03 * trial as f64,
+        };
+        let expected = brute_force(&q);
+        for backend in [SearchBackend::CellList, SearchBackend::RTree] {
+            let h = Neighbourhoods::build(&q, backend);
+            for p in 0..n_points {
+                assert_eq!(h.nodes_of(p), expected[p].as_slice(), "{backend:?} trial {trial} point {p}");
+            }
+            // Transpose: node a's pairs are exactly the pairs naming a, in increasing order.
+            for a in 0..n_nodes {
+                let pairs = h.pairs_of_node(a);
+                assert!(pairs.windows(2).all(|w| w[0] < w[1]));
+                assert!(pairs.iter().all(|&k| h.pair_node[k as usize] == a as u32));
+                assert_eq!(pairs.len(), h.pair_node.iter().filter(|&&b| b == a as u32).count());
+            }
+        }
+        if trial > 0 {
+            let contact_pairs: usize = (0..n_points)
+                .map(|p| expected[p].iter().filter(|&&a| node_body[a as usize] != point_body[p]).count())
+                .sum();
+            assert!(contact_pairs > 0, "the test must exercise contact pairs");
+        }
+    }
+}
+
+#[test]
+fn thread_count_does_not_change_neighbourhoods() {
+    let mut rng = StdRng::seed_from_u64(5);
+    let node_position: Vec<Vector3<f64>> =
+        (0..5000).map(|_| Vector3::from_fn(|_, _| rng.random_range(0.0..1.0))).collect();
+    let node_body = vec![0; 5000];
+    let point_position: Vec<Vector3<f64>> =
+        (0..4000).map(|_| Vector3::from_fn(|_, _| rng.random_range(0.0..1.0))).collect();
+    let point_body = vec![0; 4000];
+    let support_radius = vec![0.08; 4000];
+    let q = NeighbourQuery {
+        node_position: &node_position,
+        node_body: &node_body,
+        point_position: &point_position,
+        point_body: &point_body,
+        support_radius: &support_radius,
+        contact_radius: 0.0,
+    };
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| Neighbourhoods::build(&q, SearchBackend::CellList));
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap()
+        .install(|| Neighbourhoods::build(&q, SearchBackend::CellList));
+    assert_eq!(one, two);
+}
