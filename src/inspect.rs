@@ -112,8 +112,8 @@ fn table<const D: usize>(
                 continue;
             }
             let _ = write!(out, "{p},{a},{:.17e}", values[k]);
-            for d in 0..D {
-                let _ = write!(out, ",{:.17e}", gradients[k][d]);
+            for component in gradients[k].iter() {
+                let _ = write!(out, ",{component:.17e}");
             }
             out.push('\n');
         }

@@ -5,6 +5,9 @@
 //! (local max-ent), `case` (the input contract), `io` (files), `inspect` (research tools),
 //! `cli` (the binary's commands).
 
+// `!(x > 0.0)` is how we reject NaN along with the out-of-range values: keep it.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod case;
 pub mod cli;
 pub mod discretisation;

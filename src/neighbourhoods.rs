@@ -6,7 +6,8 @@
 //!
 //! Two spatial indices answer the fixed-radius queries: a uniform cell list (default, faster on
 //! the near-uniform clouds of OTM) and an R*-tree (rstar), kept for irregular clouds and as a
-//! cross-check. Both give identical neighbourhoods (sorted by node index).
+//! cross-check. Both give the same neighbourhoods (as sets; each in its own deterministic
+//! order).
 
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -24,8 +25,9 @@ pub enum SearchBackend {
 
 /// Fixed-radius range search over a set of nodes.
 pub trait NodeIndex: Sync {
-    /// Append to `out` the indices of the nodes within `radius` of `x` (any order).
-    fn within(&self, x: &Vector3<f64>, radius: f64, out: &mut Vec<u32>);
+    /// Append to `out` the nodes within `radius` of `x` with their squared distances, in an
+    /// order that depends on the positions alone.
+    fn within(&self, x: &Vector3<f64>, radius: f64, out: &mut Vec<(u32, f64)>);
 }
 
 /// A uniform grid of cells over the nodes' bounding box, nodes sorted by cell.
@@ -83,7 +85,7 @@ impl CellList {
 }
 
 impl NodeIndex for CellList {
-    fn within(&self, x: &Vector3<f64>, radius: f64, out: &mut Vec<u32>) {
+    fn within(&self, x: &Vector3<f64>, radius: f64, out: &mut Vec<(u32, f64)>) {
         let r2 = radius * radius;
         let range = |i: usize| {
             let lo = ((x[i] - radius - self.origin[i]) * self.inv_cell).floor();
@@ -103,8 +105,9 @@ impl NodeIndex for CellList {
                 let row = self.dims[0] * (j + self.dims[1] * k);
                 let (start, end) = (self.cell_start[row + x0] as usize, self.cell_start[row + x1 + 1] as usize);
                 for (p, id) in &self.sorted[start..end] {
-                    if (p - x).norm_squared() <= r2 {
-                        out.push(*id);
+                    let d2 = (p - x).norm_squared();
+                    if d2 <= r2 {
+                        out.push((*id, d2));
                     }
                 }
             }
@@ -123,9 +126,12 @@ impl NodeTree {
 }
 
 impl NodeIndex for NodeTree {
-    fn within(&self, x: &Vector3<f64>, radius: f64, out: &mut Vec<u32>) {
+    fn within(&self, x: &Vector3<f64>, radius: f64, out: &mut Vec<(u32, f64)>) {
         // rstar takes the squared radius.
-        out.extend(self.0.locate_within_distance([x.x, x.y, x.z], radius * radius).map(|g| g.data));
+        out.extend(self.0.locate_within_distance([x.x, x.y, x.z], radius * radius).map(|g| {
+            let [a, b, c] = *g.geom();
+            (g.data, (a - x.x).powi(2) + (b - x.y).powi(2) + (c - x.z).powi(2))
+        }));
     }
 }
 
@@ -147,7 +153,9 @@ pub struct NeighbourQuery<'a> {
 pub struct Neighbourhoods {
     /// Pairs of material point p are `point_offsets[p]..point_offsets[p + 1]`.
     pub point_offsets: Vec<u32>,
-    /// The node of each pair, increasing within a material point.
+    /// The node of each pair. The order within a material point is the index's traversal
+    /// order: a function of the positions alone, hence deterministic (not sorted: sorting
+    /// cost a fifth of a rebuild).
     pub pair_node: Vec<u32>,
     /// Pairs of node a are listed at `node_offsets[a]..node_offsets[a + 1]` of `node_pairs`.
     pub node_offsets: Vec<u32>,
@@ -163,7 +171,9 @@ impl Neighbourhoods {
     pub fn build(query: &NeighbourQuery, backend: SearchBackend) -> Self {
         let typical = median(query.support_radius).max(query.contact_radius);
         match backend {
-            SearchBackend::CellList => Self::build_with(query, &CellList::new(query.node_position, typical)),
+            // Cells of half the typical radius: rows of 5 cells scan 40% fewer candidates than
+            // cells of the full radius, and a row is one contiguous run of the sorted nodes.
+            SearchBackend::CellList => Self::build_with(query, &CellList::new(query.node_position, 0.5 * typical)),
             SearchBackend::RTree => Self::build_with(query, &NodeTree::new(query.node_position)),
         }
     }
@@ -185,15 +195,10 @@ impl Neighbourhoods {
                     let (s2, c2) = (support * support, query.contact_radius * query.contact_radius);
                     candidates.clear();
                     index.within(x, support.max(query.contact_radius), &mut candidates);
-                    candidates.sort_unstable();
                     let before = nodes.len();
-                    nodes.extend(candidates.iter().copied().filter(|&a| {
-                        let d2 = (query.node_position[a as usize] - x).norm_squared();
-                        if query.node_body[a as usize] == own {
-                            d2 <= s2
-                        } else {
-                            d2 <= c2
-                        }
+                    nodes.extend(candidates.iter().filter_map(|&(a, d2)| {
+                        let limit = if query.node_body[a as usize] == own { s2 } else { c2 };
+                        (d2 <= limit).then_some(a)
                     }));
                     counts.push((nodes.len() - before) as u32);
                 }

@@ -244,13 +244,16 @@ pub fn evaluate<const D: usize>(
     Ok(LmeReport { iterations, residual: current.residual.norm() })
 }
 
+/// Values, gradients and the Newton report of one evaluation.
+pub type Evaluation<const D: usize> = (Vec<f64>, Vec<SVector<f64, D>>, LmeReport);
+
 /// Convenience wrapper: cold start, freshly allocated outputs.
 pub fn evaluate_cold<const D: usize>(
     x: &SVector<f64, D>,
     nodes: &[SVector<f64, D>],
     spacing: f64,
     settings: &LmeSettings,
-) -> Result<(Vec<f64>, Vec<SVector<f64, D>>, LmeReport), LmeError> {
+) -> Result<Evaluation<D>, LmeError> {
     let mut values = vec![0.0; nodes.len()];
     let mut gradients = vec![SVector::zeros(); nodes.len()];
     let mut multiplier = SVector::zeros();

@@ -50,8 +50,10 @@ fn both_backends_equal_brute_force() {
         let expected = brute_force(&q);
         for backend in [SearchBackend::CellList, SearchBackend::RTree] {
             let h = Neighbourhoods::build(&q, backend);
-            for p in 0..n_points {
-                assert_eq!(h.nodes_of(p), expected[p].as_slice(), "{backend:?} trial {trial} point {p}");
+            for (p, expected_nodes) in expected.iter().enumerate() {
+                let mut found = h.nodes_of(p).to_vec();
+                found.sort_unstable();
+                assert_eq!(&found, expected_nodes, "{backend:?} trial {trial} point {p}");
             }
             // Transpose: node a's pairs are exactly the pairs naming a, in increasing order.
             for a in 0..n_nodes {
