@@ -109,6 +109,28 @@ pub struct SolverSection {
     /// Spatial index for neighbourhoods: "cell-list" (default) or "r-tree".
     #[serde(default)]
     pub search: SearchBackend,
+    /// How nodal velocities are rebuilt after reconnection (see `VelocityTransfer`).
+    #[serde(default)]
+    pub velocity_transfer: VelocityTransfer,
+}
+
+/// Nodal velocities after reconnection **(ours, configurable)**. All three conserve linear
+/// momentum; they differ in what the material points' velocities are and in how the nodal
+/// field is rebuilt from them.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum VelocityTransfer {
+    /// METHOD 4 literally: `v_p = sum_a N_a v_a` (interpolated), then the mass-weighted
+    /// average `v_a = sum_p m_p v_p N_a / m_a`. Damps every non-constant velocity field at
+    /// each reconnection (rigid rotation included).
+    Pic,
+    /// Material points carry their velocity and receive the nodal increments,
+    /// `v_p += sum_a N_a (v_a^{k+1} - v_a^k)`; then the mass-weighted average.
+    Flip,
+    /// `v_p` interpolated as in `pic`, then the consistent-mass L2 projection onto the new
+    /// nodal basis (conjugate gradients): exact for rigid motions and linear fields.
+    #[default]
+    Projection,
 }
 
 impl Default for SolverSection {

@@ -39,8 +39,35 @@ impl CaseArgs {
     }
 }
 
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum ModeArg {
+    Explicit,
+    Variational,
+}
+
+/// Options of `otm-var run`.
+#[derive(Args, Debug, Clone)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub case: CaseArgs,
+    /// Time integrator (overrides `run.mode`).
+    #[arg(long, value_enum)]
+    pub mode: Option<ModeArg>,
+    /// Output directory (overrides `output.directory`; default `out/RUN_NAME`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Worker threads (0 = all cores; overrides `solver.threads`).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// No progress display.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Run one simulation.
+    Run(RunArgs),
     /// Validate a case without running it and print its discretisation summary.
     Check(CaseArgs),
     /// Research tools.
@@ -83,6 +110,7 @@ pub enum Inspect {
 /// Run the parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Run(args) => run_case(&args)?,
         Command::Check(args) => {
             let loaded = args.load()?;
             let d = Discretisation::from_case(&loaded)?;
@@ -119,4 +147,104 @@ pub fn main() -> std::process::ExitCode {
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// `otm-var run`: one simulation with progress, outputs and a clean end on Ctrl-C.
+pub fn run_case(args: &RunArgs) -> Result<()> {
+    use crate::driver::{self, Outcome};
+    use std::io::IsTerminal;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+
+    let mut loaded = args.case.load()?;
+    if let Some(mode) = args.mode {
+        loaded.case.run.mode = match mode {
+            ModeArg::Explicit => crate::case::Mode::Explicit,
+            ModeArg::Variational => crate::case::Mode::Variational,
+        };
+    }
+    let threads = args.threads.unwrap_or(loaded.case.solver.threads as usize);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building the thread pool")?;
+    let directory = args
+        .out
+        .clone()
+        .or_else(|| loaded.case.output.directory.as_ref().map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from("out").join(&loaded.case.run.name));
+    let interrupt = Arc::new(AtomicBool::new(false));
+    {
+        let flag = interrupt.clone();
+        // A second handler cannot be installed in the same process (tests call this twice):
+        // the first one already sets a flag we share.
+        let _ = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed));
+    }
+    pool.install(|| -> Result<()> {
+        let mut sim = crate::simulation::Simulation::new(&loaded)?;
+        let mut writer = crate::io::output::OutputWriter::new(&directory, &loaded.case.output.fields)?;
+        let end = loaded.case.run.end_time;
+        let terminal = std::io::stderr().is_terminal() && !args.quiet;
+        let bar = terminal.then(|| {
+            let bar = indicatif::ProgressBar::new(1000);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template("{bar:30} {percent:>3}% step {msg} eta {eta}")
+                    .expect("valid template"),
+            );
+            bar
+        });
+        let mut last_line = std::time::Instant::now();
+        if !args.quiet {
+            eprintln!(
+                "otm-var: {} ({} nodes, {} material points, {} threads) -> {}",
+                loaded.case.run.name,
+                sim.nodes.len(),
+                sim.points.len(),
+                rayon::current_num_threads(),
+                directory.display()
+            );
+        }
+        let mut progress = |p: &driver::Progress| {
+            let line = format!(
+                "{} t {:.3e}/{:.3e} s dt {:.3e} s energy error {:.2e}",
+                p.sim.step,
+                p.sim.time,
+                end,
+                p.sim.last.dt,
+                p.conservation.relative_energy_error()
+            );
+            if let Some(bar) = &bar {
+                bar.set_position((1000.0 * p.sim.time / end) as u64);
+                bar.set_message(line);
+            } else if !args.quiet && last_line.elapsed().as_secs_f64() > 10.0 {
+                eprintln!("step {line} ({:.0}% in {:.0} s)", 100.0 * p.sim.time / end, p.wall_seconds);
+                last_line = std::time::Instant::now();
+            }
+        };
+        let result = driver::run(&mut sim, &mut writer, loaded.case.run.output_interval, &interrupt, &mut progress)?;
+        if let Some(bar) = &bar {
+            bar.finish_and_clear();
+        }
+        let rate = result.steps as f64 * sim.points.len() as f64 / result.wall_seconds.max(1e-9);
+        match result.outcome {
+            Outcome::Completed => {
+                if !args.quiet {
+                    eprintln!(
+                        "otm-var: completed {} steps to t = {:.4e} s in {:.1} s ({:.3e} material-point-steps/s); relative energy error {:.3e}; outputs in {}",
+                        result.steps,
+                        sim.time,
+                        result.wall_seconds,
+                        rate,
+                        result.conservation.relative_energy_error(),
+                        directory.display()
+                    );
+                }
+                Ok(())
+            }
+            Outcome::Interrupted => anyhow::bail!(
+                "interrupted at step {}, t = {:.6e} s: last frame and summary written to {}",
+                sim.step,
+                sim.time,
+                directory.display()
+            ),
+            Outcome::Failed(e) => anyhow::bail!("numerical failure at {e} (final frame and summary written to {})", directory.display()),
+        }
+    })
 }

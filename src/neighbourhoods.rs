@@ -157,6 +157,8 @@ pub struct Neighbourhoods {
     /// order: a function of the positions alone, hence deterministic (not sorted: sorting
     /// cost a fifth of a rebuild).
     pub pair_node: Vec<u32>,
+    /// The material point of each pair.
+    pub pair_point: Vec<u32>,
     /// Pairs of node a are listed at `node_offsets[a]..node_offsets[a + 1]` of `node_pairs`.
     pub node_offsets: Vec<u32>,
     /// Pair indices by node, increasing (hence by material point).
@@ -216,7 +218,11 @@ impl Neighbourhoods {
             pair_node.extend(nodes);
         }
         let (node_offsets, node_pairs) = transpose(&pair_node, query.node_position.len());
-        Self { point_offsets, pair_node, node_offsets, node_pairs }
+        let mut pair_point = Vec::with_capacity(pair_node.len());
+        for p in 0..n_points {
+            pair_point.extend(std::iter::repeat_n(p as u32, (point_offsets[p + 1] - point_offsets[p]) as usize));
+        }
+        Self { point_offsets, pair_node, pair_point, node_offsets, node_pairs }
     }
 
     /// Pair indices of material point `p`.

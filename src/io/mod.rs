@@ -2,6 +2,7 @@
 //! Nothing written is ever left half-written: data go to a temporary file in the same
 //! directory, which is flushed, synced and renamed over the target.
 
+pub mod output;
 pub mod vtk;
 
 use std::io::Write;

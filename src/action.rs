@@ -1,0 +1,291 @@
+//! The discrete action of METHOD.md section 4 and everything a step computes from it.
+//!
+//! `S = sum_k L_k(x_k, x_{k+1}, h_k)`, `L_k = h [ 1/2 |x_{k+1} - x_k|^2_M / h^2 - U_q ]`, with
+//! `U_q` a quadrature of the potential over the step. The discrete Euler-Lagrange equations
+//! give the step: solve `p_k = -D1 L_k(x_k, y)` for `y = x_{k+1}`, then
+//! `p_{k+1} = D2 L_k(x_k, x_{k+1})`. Within a step the shape functions are those of the last
+//! reconnection `r`: `x_p = sum_a x_a N_a(x_{p,r})`,
+//! `F_p = (sum_a x_a (x) grad N_a(x_{p,r})) F_{p,r}`, and the potential's gradient is
+//! `dU/dx_a = sum_p V_p0 P_p F_{p,r}^T grad N_a(x_{p,r})` (for `r = k`, `V_p sigma_p grad N_a`).
+//!
+//! Nodal quantities are gathers over the node -> pair transpose, in a fixed order: results do
+//! not depend on the thread count.
+
+use crate::neighbourhoods::{NeighbourQuery, Neighbourhoods, SearchBackend};
+use crate::shape_functions::{evaluate, neighbourhood_radius, LmeError, LmeScratch, LmeSettings};
+use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
+
+/// Quadrature of the potential over a step: `U_q = sum_i w_i U((1 - theta_i) x_k + theta_i y)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Quadrature {
+    /// `(U(x_k) + U(x_{k+1})) / 2`: explicit (velocity Verlet, central differences).
+    Trapezoidal,
+    /// `U((1 - alpha) x_k + alpha x_{k+1})`: implicit; `alpha = 1/2` is the midpoint rule.
+    AlphaPoint(f64),
+}
+
+impl Quadrature {
+    /// `(theta_i, w_i)` of the rule.
+    pub fn points(&self) -> Vec<(f64, f64)> {
+        match *self {
+            Quadrature::Trapezoidal => vec![(0.0, 0.5), (1.0, 0.5)],
+            Quadrature::AlphaPoint(alpha) => vec![(alpha, 1.0)],
+        }
+    }
+
+    /// Explicit when `-D1 L_k` depends on `y` only through the kinetic term, i.e. every point
+    /// that `D1` sees (weight `w (1 - theta)`) sits at `theta = 0`.
+    pub fn is_explicit(&self) -> bool {
+        self.points().iter().all(|&(theta, w)| w * (1.0 - theta) == 0.0 || theta == 0.0)
+    }
+
+    /// Weight of `dU/dx` at `theta = 0` in `-D1 L_k / h` (the part known at the start).
+    pub fn start_weight(&self) -> f64 {
+        self.points().iter().filter(|p| p.0 == 0.0).map(|&(theta, w)| w * (1.0 - theta)).sum()
+    }
+
+    /// Weight of `dU/dx` at `theta = 1` in `D2 L_k / h` (the part evaluated at the end).
+    pub fn end_weight(&self) -> f64 {
+        self.points().iter().filter(|p| p.0 == 1.0).map(|&(theta, w)| w * theta).sum()
+    }
+}
+
+/// LME shape functions of every material point at one configuration, on its neighbourhoods.
+#[derive(Clone, Debug, Default)]
+pub struct ShapeFunctions {
+    pub neighbourhoods: Neighbourhoods,
+    /// `N_a(x_p)` per pair.
+    pub value: Vec<f64>,
+    /// `grad N_a(x_p)` per pair.
+    pub gradient: Vec<Vector3<f64>>,
+    /// Newton iterations summed over the material points.
+    pub newton_iterations: usize,
+}
+
+/// Material points per parallel task.
+const CHUNK: usize = 512;
+
+/// Split `data` (aligned with the pairs) into the pair ranges of consecutive point chunks.
+fn pair_chunks_mut<'a, T>(offsets: &[u32], mut data: &'a mut [T], chunk: usize) -> Vec<(std::ops::Range<usize>, &'a mut [T])> {
+    let n_points = offsets.len() - 1;
+    let mut out = Vec::with_capacity(n_points.div_ceil(chunk));
+    let mut start = 0;
+    while start < n_points {
+        let end = (start + chunk).min(n_points);
+        let len = (offsets[end] - offsets[start]) as usize;
+        let (head, tail) = std::mem::take(&mut data).split_at_mut(len);
+        out.push((start..end, head));
+        data = tail;
+        start = end;
+    }
+    out
+}
+
+/// Where the shape functions failed: the material point and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShapeFunctionFailure {
+    pub point: usize,
+    pub error: LmeError,
+}
+
+/// What the shape functions are built from.
+pub struct Connectivity<'a> {
+    pub node_position: &'a [Vector3<f64>],
+    pub node_body: &'a [u32],
+    pub point_position: &'a [Vector3<f64>],
+    pub point_body: &'a [u32],
+    pub point_spacing: &'a [f64],
+    pub contact_radius: f64,
+    pub lme_tolerance: f64,
+    pub backend: SearchBackend,
+}
+
+impl ShapeFunctions {
+    /// Reconnect: neighbourhoods by range search, then LME values and gradients at every
+    /// material point (warm-started from and updating `multiplier`).
+    pub fn reconnect(c: &Connectivity, settings: &LmeSettings, multiplier: &mut [Vector3<f64>]) -> Result<Self, ShapeFunctionFailure> {
+        let support: Vec<f64> = c.point_spacing.par_iter().map(|h| neighbourhood_radius(*h, settings.gamma, c.lme_tolerance)).collect();
+        let query = NeighbourQuery {
+            node_position: c.node_position,
+            node_body: c.node_body,
+            point_position: c.point_position,
+            point_body: c.point_body,
+            support_radius: &support,
+            contact_radius: c.contact_radius,
+        };
+        let neighbourhoods = Neighbourhoods::build(&query, c.backend);
+        let pairs = neighbourhoods.pair_count();
+        let mut value = vec![0.0; pairs];
+        let mut gradient = vec![Vector3::zeros(); pairs];
+        let offsets = &neighbourhoods.point_offsets;
+        let value_chunks = pair_chunks_mut(offsets, &mut value, CHUNK);
+        let gradient_chunks = pair_chunks_mut(offsets, &mut gradient, CHUNK);
+        let multiplier_chunks: Vec<&mut [Vector3<f64>]> = multiplier.chunks_mut(CHUNK).collect();
+        let results: Vec<Result<usize, ShapeFunctionFailure>> = value_chunks
+            .into_par_iter()
+            .zip(gradient_chunks)
+            .zip(multiplier_chunks)
+            .map(|(((points, values), (_, gradients)), multipliers)| {
+                let mut scratch = LmeScratch::default();
+                let mut nodes = Vec::new();
+                let mut iterations = 0;
+                let base = offsets[points.start] as usize;
+                for (local, p) in points.clone().enumerate() {
+                    let range = offsets[p] as usize - base..offsets[p + 1] as usize - base;
+                    nodes.clear();
+                    nodes.extend(neighbourhoods.nodes_of(p).iter().map(|&a| c.node_position[a as usize]));
+                    let report = evaluate(
+                        &c.point_position[p],
+                        &nodes,
+                        c.point_spacing[p],
+                        settings,
+                        &mut multipliers[local],
+                        &mut values[range.clone()],
+                        &mut gradients[range],
+                        &mut scratch,
+                    )
+                    .map_err(|error| ShapeFunctionFailure { point: p, error })?;
+                    iterations += report.iterations;
+                }
+                Ok(iterations)
+            })
+            .collect();
+        let mut newton_iterations = 0;
+        for r in results {
+            newton_iterations += r?;
+        }
+        Ok(Self { neighbourhoods, value, gradient, newton_iterations })
+    }
+
+    /// `sum_p q_p N_a(x_p)` for every node (a gather, deterministic).
+    pub fn gather_scalar(&self, per_point: &[f64], n_nodes: usize) -> Vec<f64> {
+        let h = &self.neighbourhoods;
+        (0..n_nodes)
+            .into_par_iter()
+            .map(|a| h.pairs_of_node(a).iter().map(|&k| per_point[h.pair_point[k as usize] as usize] * self.value[k as usize]).sum())
+            .collect()
+    }
+
+    /// `sum_p q_p N_a(x_p)` for vectors.
+    pub fn gather_vector(&self, per_point: &[Vector3<f64>], n_nodes: usize) -> Vec<Vector3<f64>> {
+        let h = &self.neighbourhoods;
+        (0..n_nodes)
+            .into_par_iter()
+            .map(|a| h.pairs_of_node(a).iter().map(|&k| per_point[h.pair_point[k as usize] as usize] * self.value[k as usize]).sum())
+            .collect()
+    }
+
+    /// `-sum_p T_p grad N_a(x_p)`: with `T_p = V_p0 P_p F_{p,r}^T` this is `-dU/dx_a`.
+    pub fn internal_force(&self, force_stress: &[Matrix3<f64>], n_nodes: usize) -> Vec<Vector3<f64>> {
+        let h = &self.neighbourhoods;
+        (0..n_nodes)
+            .into_par_iter()
+            .map(|a| {
+                let mut f = Vector3::zeros();
+                for &k in h.pairs_of_node(a) {
+                    f -= force_stress[h.pair_point[k as usize] as usize] * self.gradient[k as usize];
+                }
+                f
+            })
+            .collect()
+    }
+
+    /// `sum_a v_a N_a(x_p)` at every material point.
+    pub fn interpolate(&self, nodal: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
+        let h = &self.neighbourhoods;
+        (0..h.point_offsets.len() - 1)
+            .into_par_iter()
+            .map(|p| h.pairs(p).map(|k| nodal[h.pair_node[k] as usize] * self.value[k]).sum())
+            .collect()
+    }
+
+    /// The step mapping at nodal positions `x`: `(x_p, grad phi = sum_a x_a (x) grad N_a)`.
+    pub fn map_points(&self, x: &[Vector3<f64>]) -> (Vec<Vector3<f64>>, Vec<Matrix3<f64>>) {
+        let h = &self.neighbourhoods;
+        (0..h.point_offsets.len() - 1)
+            .into_par_iter()
+            .map(|p| {
+                let mut position = Vector3::zeros();
+                let mut gradient = Matrix3::zeros();
+                for k in h.pairs(p) {
+                    let xa = x[h.pair_node[k] as usize];
+                    position += xa * self.value[k];
+                    gradient += xa * self.gradient[k].transpose();
+                }
+                (position, gradient)
+            })
+            .unzip()
+    }
+}
+
+/// `sum_{i < n} f(i)` in parallel but deterministically: fixed chunks, each summed in order,
+/// then the chunk sums in order, whatever the thread count.
+pub fn deterministic_sum<T: Send + std::iter::Sum<T>>(n: usize, f: impl Fn(usize) -> T + Sync) -> T {
+    const SUM_CHUNK: usize = 4096;
+    let partial: Vec<T> =
+        (0..n.div_ceil(SUM_CHUNK)).into_par_iter().map(|c| (c * SUM_CHUNK..((c + 1) * SUM_CHUNK).min(n)).map(&f).sum()).collect();
+    partial.into_iter().sum()
+}
+
+impl ShapeFunctions {
+    /// `(M v)_a = sum_p m_p N_a(x_p) sum_b N_b(x_p) v_b`: the consistent mass matrix applied to
+    /// a nodal field (interpolate to the material points, weight by mass, gather).
+    pub fn consistent_mass_times(&self, point_mass: &[f64], v: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
+        let at_points: Vec<Vector3<f64>> = self.interpolate(v).iter().zip(point_mass).map(|(v, m)| v * *m).collect();
+        self.gather_vector(&at_points, v.len())
+    }
+
+    /// L2 (consistent-mass) projection of material-point velocities onto the nodal basis:
+    /// solve `M_c v = sum_p m_p v_p N_a(x_p)` by conjugate gradients preconditioned with the
+    /// lumped mass, from the guess `v` (overwritten). Exact for every velocity field the shape
+    /// functions reproduce (rigid motions, linear fields); linear momentum is conserved since
+    /// the columns of `M_c` sum to the lumped masses. Returns the iterations taken.
+    pub fn project(
+        &self,
+        point_mass: &[f64],
+        lumped_mass: &[f64],
+        point_velocity: &[Vector3<f64>],
+        v: &mut [Vector3<f64>],
+        tolerance: f64,
+        max_iterations: usize,
+    ) -> usize {
+        let n = v.len();
+        let momentum: Vec<Vector3<f64>> = point_velocity.iter().zip(point_mass).map(|(v, m)| v * *m).collect();
+        let b = self.gather_vector(&momentum, n);
+        let b_norm = deterministic_sum(n, |a| b[a].norm_squared()).sqrt();
+        if b_norm == 0.0 {
+            v.iter_mut().for_each(|x| *x = Vector3::zeros());
+            return 0;
+        }
+        let inv_mass: Vec<f64> = lumped_mass.iter().map(|m| if *m > 0.0 { 1.0 / m } else { 0.0 }).collect();
+        let mv = self.consistent_mass_times(point_mass, v);
+        let mut r: Vec<Vector3<f64>> = (0..n).map(|a| b[a] - mv[a]).collect();
+        let mut z: Vec<Vector3<f64>> = (0..n).map(|a| r[a] * inv_mass[a]).collect();
+        let mut p = z.clone();
+        let mut rz = deterministic_sum(n, |a| r[a].dot(&z[a]));
+        for iteration in 0..max_iterations {
+            if deterministic_sum(n, |a| r[a].norm_squared()).sqrt() <= tolerance * b_norm {
+                return iteration;
+            }
+            let ap = self.consistent_mass_times(point_mass, &p);
+            let pap = deterministic_sum(n, |a| p[a].dot(&ap[a]));
+            if !(pap > 0.0) {
+                return iteration;
+            }
+            let alpha = rz / pap;
+            for a in 0..n {
+                v[a] += p[a] * alpha;
+                r[a] -= ap[a] * alpha;
+                z[a] = r[a] * inv_mass[a];
+            }
+            let rz_next = deterministic_sum(n, |a| r[a].dot(&z[a]));
+            let beta = rz_next / rz;
+            rz = rz_next;
+            for a in 0..n {
+                p[a] = z[a] + p[a] * beta;
+            }
+        }
+        max_iterations
+    }
+}

@@ -1,0 +1,90 @@
+//! Nodal boundary conditions (CASE_FORMAT `[[boundary]]`): fixed velocity components
+//! ("clamped", "simply supported") and symmetry planes (zero normal velocity). They are exact
+//! on the convex hull of the nodes thanks to the Kronecker-delta property of LME there.
+//! A condition is a projection of the nodal velocity, applied after every velocity update.
+
+use crate::case::{CaseError, Component, LoadedCase};
+use crate::discretisation::Discretisation;
+use nalgebra::Vector3;
+
+/// What a condition does to a node's velocity.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Constraint {
+    /// Zero the selected Cartesian components.
+    Fixed([bool; 3]),
+    /// Remove the component along the unit normal.
+    Symmetry(Vector3<f64>),
+}
+
+/// Every constrained node with its constraint (a node may appear more than once).
+#[derive(Clone, Debug, Default)]
+pub struct Constraints {
+    pub node: Vec<u32>,
+    pub constraint: Vec<Constraint>,
+}
+
+impl Constraints {
+    /// Select the nodes of each condition on its plane within its tolerance
+    /// (default: 1e-6 of the body's bounding-box diagonal).
+    pub fn from_case(loaded: &LoadedCase, d: &Discretisation) -> Result<Self, CaseError> {
+        let mut c = Self::default();
+        for (i, bc) in loaded.case.boundary.iter().enumerate() {
+            let body = d.bodies.iter().find(|b| b.name == bc.body).expect("validated");
+            let nodes = &d.node_position[body.nodes.clone()];
+            let (lo, hi) = nodes.iter().fold((Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)), |(lo, hi), x| (lo.inf(x), hi.sup(x)));
+            let tolerance = bc.region.tolerance.unwrap_or(1e-6 * (hi - lo).norm());
+            let (point, normal) = bc.region.plane().expect("validated: one selector");
+            let (point, normal) = (Vector3::from(point), Vector3::from(normal));
+            let constraint = if bc.symmetry {
+                Constraint::Symmetry(normal)
+            } else {
+                let mut mask = [false; 3];
+                for comp in &bc.fix {
+                    mask[match comp {
+                        Component::X => 0,
+                        Component::Y => 1,
+                        Component::Z => 2,
+                    }] = true;
+                }
+                Constraint::Fixed(mask)
+            };
+            let before = c.node.len();
+            for (k, x) in nodes.iter().enumerate() {
+                if (x - point).dot(&normal).abs() <= tolerance {
+                    c.node.push((body.nodes.start + k) as u32);
+                    c.constraint.push(constraint);
+                }
+            }
+            if c.node.len() == before {
+                return Err(CaseError {
+                    file: loaded.path.display().to_string(),
+                    key: format!("boundary[{i}].where"),
+                    line: None,
+                    reason: format!("selects no node of body `{}` (tolerance {tolerance:.3e} m)", bc.body),
+                });
+            }
+        }
+        Ok(c)
+    }
+
+    /// Project the nodal vectors (velocities or momenta) onto the admissible set.
+    pub fn apply(&self, v: &mut [Vector3<f64>]) {
+        for (&a, c) in self.node.iter().zip(&self.constraint) {
+            let va = &mut v[a as usize];
+            match c {
+                Constraint::Fixed(mask) => {
+                    for (i, fixed) in mask.iter().enumerate() {
+                        if *fixed {
+                            va[i] = 0.0;
+                        }
+                    }
+                }
+                Constraint::Symmetry(n) => *va -= n * n.dot(va),
+            }
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.node.is_empty()
+    }
+}

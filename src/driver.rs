@@ -1,0 +1,165 @@
+//! The run loop: step until the end time, write a history row every step and a frame every
+//! output interval, watch for interruption, and write the summary whatever happens.
+
+use crate::io::output::OutputWriter;
+use crate::simulation::{Diagnostics, Simulation, SolverError, StepReport};
+use anyhow::Result;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// How a run ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    Completed,
+    /// Interrupted (Ctrl-C / SIGTERM) after writing the last frame and the summary.
+    Interrupted,
+    /// A numerical failure; the last frame and the summary were written.
+    Failed(SolverError),
+}
+
+/// Running measures of conservation over a run.
+#[derive(Clone, Debug, Default)]
+pub struct Conservation {
+    pub initial: Diagnostics,
+    /// Largest `|E - E_0|` seen.
+    pub max_energy_error: f64,
+    /// Largest energy scale seen: kinetic + internal + dissipated + |external work|.
+    pub energy_scale: f64,
+    /// Momentum scale: `sum_a m_a |v_a|` at t = 0 (or the largest |p| seen, if larger).
+    pub momentum_scale: f64,
+    pub final_momentum_error: f64,
+}
+
+impl Conservation {
+    fn new(sim: &Simulation, d: &Diagnostics) -> Self {
+        let scale: f64 = sim.nodes.mass.iter().zip(&sim.nodes.velocity).map(|(m, v)| m * v.norm()).sum();
+        Self { initial: *d, momentum_scale: scale.max(d.momentum.norm()), ..Self::default() }
+    }
+
+    fn record(&mut self, d: &Diagnostics) {
+        self.max_energy_error = self.max_energy_error.max((d.total_energy() - self.initial.total_energy()).abs());
+        self.energy_scale = self.energy_scale.max(d.kinetic_energy + d.internal_energy + d.dissipated_energy + d.external_work.abs());
+        self.momentum_scale = self.momentum_scale.max(d.momentum.norm());
+        self.final_momentum_error = (d.momentum - self.initial.momentum).norm();
+    }
+
+    /// `max |E - E_0| / max(energy scale)`.
+    pub fn relative_energy_error(&self) -> f64 {
+        if self.energy_scale > 0.0 {
+            self.max_energy_error / self.energy_scale
+        } else {
+            0.0
+        }
+    }
+
+    /// `|p_final - p_0| / momentum scale` (only meaningful without boundary conditions and
+    /// body forces, which change the momentum physically).
+    pub fn relative_momentum_error(&self) -> f64 {
+        if self.momentum_scale > 0.0 {
+            self.final_momentum_error / self.momentum_scale
+        } else {
+            0.0
+        }
+    }
+}
+
+/// What the progress display is told after each step.
+pub struct Progress<'a> {
+    pub sim: &'a Simulation,
+    pub diagnostics: &'a Diagnostics,
+    pub conservation: &'a Conservation,
+    pub wall_seconds: f64,
+}
+
+/// Everything a run produced besides its files.
+pub struct RunResult {
+    pub outcome: Outcome,
+    pub conservation: Conservation,
+    pub wall_seconds: f64,
+    pub steps: u64,
+}
+
+/// Run `sim` to its end time, writing into `writer`.
+pub fn run(
+    sim: &mut Simulation,
+    writer: &mut OutputWriter,
+    output_interval: f64,
+    interrupt: &AtomicBool,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<RunResult> {
+    let start = Instant::now();
+    let first_step = sim.step;
+    let d0 = sim.diagnostics();
+    let mut conservation = Conservation::new(sim, &d0);
+    conservation.record(&d0);
+    writer.history_row(sim, &d0, &StepReport::default());
+    writer.frame(sim)?;
+    let end = sim.settings.end_time;
+    let mut next_output = output_interval;
+    let mut last_frame_time = sim.time;
+    let mut outcome = Outcome::Completed;
+    while sim.time < end * (1.0 - 1e-12) {
+        if interrupt.load(Ordering::Relaxed) {
+            outcome = Outcome::Interrupted;
+            break;
+        }
+        match sim.advance() {
+            Ok(report) => {
+                let d = sim.diagnostics();
+                conservation.record(&d);
+                writer.history_row(sim, &d, &report);
+                if sim.time >= next_output * (1.0 - 1e-9) {
+                    writer.frame(sim)?;
+                    last_frame_time = sim.time;
+                    while next_output <= sim.time * (1.0 + 1e-9) {
+                        next_output += output_interval;
+                    }
+                }
+                progress(&Progress { sim, diagnostics: &d, conservation: &conservation, wall_seconds: start.elapsed().as_secs_f64() });
+            }
+            Err(e) => {
+                outcome = Outcome::Failed(e);
+                break;
+            }
+        }
+    }
+    if sim.time != last_frame_time || outcome != Outcome::Completed {
+        writer.frame(sim)?;
+    }
+    let wall_seconds = start.elapsed().as_secs_f64();
+    let result = RunResult { outcome, conservation, wall_seconds, steps: sim.step - first_step };
+    writer.summary(&summary(sim, &result))?;
+    Ok(result)
+}
+
+/// The `summary.toml` table (CASE_FORMAT.md).
+pub fn summary(sim: &Simulation, r: &RunResult) -> toml::Table {
+    let mut t = toml::Table::new();
+    let status = match &r.outcome {
+        Outcome::Completed => "completed".to_string(),
+        Outcome::Interrupted => "interrupted".to_string(),
+        Outcome::Failed(e) => format!("failed: {e}"),
+    };
+    t.insert("status".into(), status.into());
+    t.insert("wall_time".into(), r.wall_seconds.into());
+    t.insert("steps".into(), (sim.step as i64).into());
+    t.insert("material_points".into(), (sim.points.len() as i64).into());
+    t.insert("nodes".into(), (sim.nodes.len() as i64).into());
+    let rate = if r.wall_seconds > 0.0 { r.steps as f64 * sim.points.len() as f64 / r.wall_seconds } else { 0.0 };
+    t.insert("material_point_steps_per_second".into(), rate.into());
+    t.insert("final_time".into(), sim.time.into());
+    t.insert("relative_energy_error".into(), r.conservation.relative_energy_error().into());
+    t.insert("relative_momentum_error".into(), r.conservation.relative_momentum_error().into());
+    let mut bodies = toml::Table::new();
+    for b in 0..sim.bodies.len() {
+        let (mass, com, v, failed) = sim.body_summary(b);
+        let mut bt = toml::Table::new();
+        bt.insert("mass".into(), mass.into());
+        bt.insert("velocity".into(), toml::Value::Array(vec![v.x.into(), v.y.into(), v.z.into()]));
+        bt.insert("centre_of_mass".into(), toml::Value::Array(vec![com.x.into(), com.y.into(), com.z.into()]));
+        bt.insert("failed_points".into(), (failed as i64).into());
+        bodies.insert(sim.bodies[b].name.clone(), bt.into());
+    }
+    t.insert("bodies".into(), bodies.into());
+    t
+}

@@ -1,0 +1,156 @@
+//! The run's outputs (shared/CASE_FORMAT.md): `history.csv` (a row per step), `bodies.csv` (a
+//! row per body per frame), `run.pvd` with `vtk/*.vtu` frames (material points and nodes as
+//! separate datasets), and `summary.toml`. Every file is rewritten atomically, so a reader
+//! never sees half a file; tables are kept in memory and flushed at every frame.
+
+use super::vtk::{collection, point_cloud, Field};
+use super::write_atomic;
+use crate::simulation::{Diagnostics, Simulation, StepReport};
+use anyhow::{Context, Result};
+use nalgebra::Vector3;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+pub const HISTORY_HEADER: &str = "step,time,dt,kinetic_energy,internal_energy,dissipated_energy,external_work,total_energy,momentum_x,momentum_y,momentum_z,angular_momentum_x,angular_momentum_y,angular_momentum_z,newton_iterations,energy_defect,limiting_point,lme_iterations,projection_iterations";
+pub const BODIES_HEADER: &str = "time,body,mass,com_x,com_y,com_z,velocity_x,velocity_y,velocity_z,failed_points";
+
+/// Writes one run's output directory.
+pub struct OutputWriter {
+    pub directory: PathBuf,
+    fields: Vec<String>,
+    history: String,
+    bodies: String,
+    frames: Vec<(f64, usize, String)>,
+}
+
+impl OutputWriter {
+    /// Prepare `directory` (created if needed) for the requested VTK `fields`.
+    pub fn new(directory: &Path, fields: &[String]) -> Result<Self> {
+        std::fs::create_dir_all(directory.join("vtk")).with_context(|| format!("{}: cannot create the output directory", directory.display()))?;
+        Ok(Self {
+            directory: directory.to_path_buf(),
+            fields: fields.to_vec(),
+            history: format!("{HISTORY_HEADER}\n"),
+            bodies: format!("{BODIES_HEADER}\n"),
+            frames: Vec::new(),
+        })
+    }
+
+    /// Append the history row of the current state.
+    pub fn history_row(&mut self, sim: &Simulation, d: &Diagnostics, report: &StepReport) {
+        let _ = writeln!(
+            self.history,
+            "{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{},{:.17e},{},{},{}",
+            sim.step,
+            sim.time,
+            report.dt,
+            d.kinetic_energy,
+            d.internal_energy,
+            d.dissipated_energy,
+            d.external_work,
+            d.total_energy(),
+            d.momentum.x,
+            d.momentum.y,
+            d.momentum.z,
+            d.angular_momentum.x,
+            d.angular_momentum.y,
+            d.angular_momentum.z,
+            report.newton_iterations,
+            report.energy_defect,
+            report.limiting_point as i64,
+            report.lme_iterations,
+            report.projection_iterations,
+        );
+    }
+
+    /// Write a VTK frame (points and nodes), the bodies rows, and flush the tables.
+    pub fn frame(&mut self, sim: &Simulation) -> Result<()> {
+        let index = self.frames.len() / 2;
+        for b in 0..sim.bodies.len() {
+            let (mass, com, v, failed) = sim.body_summary(b);
+            let _ = writeln!(
+                self.bodies,
+                "{:.17e},{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{}",
+                sim.time, sim.bodies[b].name, mass, com.x, com.y, com.z, v.x, v.y, v.z, failed
+            );
+        }
+        let p = &sim.points;
+        let want = |f: &str| self.fields.iter().any(|x| x == f);
+        let body: Vec<i32> = p.body.iter().map(|b| *b as i32).collect();
+        let failed: Vec<i32> = p.failed.iter().map(|f| *f as i32).collect();
+        let plastic: Vec<f64> = p.internal.iter().map(|s| s.plastic_strain).collect();
+        let temperature: Vec<f64> = p.internal.iter().map(|s| s.temperature).collect();
+        let displacement: Vec<Vector3<f64>> = p.position.iter().zip(&p.reference_position).map(|(x, x0)| x - x0).collect();
+        let energy: Vec<f64> = p.stored_energy.clone();
+        let mut fields: Vec<(&str, Field)> = Vec::new();
+        if want("velocity") {
+            fields.push(("velocity", Field::Vector(&p.velocity)));
+        }
+        if want("displacement") {
+            fields.push(("displacement", Field::Vector(&displacement)));
+        }
+        if want("stress") {
+            fields.push(("stress", Field::Tensor(&p.cauchy_stress)));
+        }
+        if want("plastic_strain") {
+            fields.push(("plastic_strain", Field::Scalar(&plastic)));
+        }
+        if want("temperature") {
+            fields.push(("temperature", Field::Scalar(&temperature)));
+        }
+        if want("failed") {
+            fields.push(("failed", Field::Integer(&failed)));
+        }
+        if want("body") {
+            fields.push(("body", Field::Integer(&body)));
+        }
+        if want("volume") {
+            fields.push(("volume", Field::Scalar(&p.volume)));
+        }
+        if want("energy") {
+            fields.push(("energy", Field::Scalar(&energy)));
+        }
+        let points_file = format!("vtk/points_{index:06}.vtu");
+        self.write(&points_file, &point_cloud(&p.position, &fields))?;
+        let n = &sim.nodes;
+        let node_body: Vec<i32> = n.body.iter().map(|b| *b as i32).collect();
+        let node_displacement: Vec<Vector3<f64>> = n.position.iter().zip(&n.reference_position).map(|(x, x0)| x - x0).collect();
+        let mut node_fields: Vec<(&str, Field)> = vec![("mass", Field::Scalar(&n.mass))];
+        if want("velocity") {
+            node_fields.push(("velocity", Field::Vector(&n.velocity)));
+        }
+        if want("displacement") {
+            node_fields.push(("displacement", Field::Vector(&node_displacement)));
+        }
+        if want("body") {
+            node_fields.push(("body", Field::Integer(&node_body)));
+        }
+        let nodes_file = format!("vtk/nodes_{index:06}.vtu");
+        self.write(&nodes_file, &point_cloud(&n.position, &node_fields))?;
+        self.frames.push((sim.time, 0, points_file));
+        self.frames.push((sim.time, 1, nodes_file));
+        self.flush()
+    }
+
+    /// Rewrite the tables and the collection.
+    pub fn flush(&self) -> Result<()> {
+        self.write("history.csv", self.history.as_bytes())?;
+        self.write("bodies.csv", self.bodies.as_bytes())?;
+        self.write("run.pvd", collection(&self.frames).as_bytes())
+    }
+
+    /// Write `summary.toml` from a table.
+    pub fn summary(&self, table: &toml::Table) -> Result<()> {
+        let text = toml::to_string(table).context("serialising the summary")?;
+        self.write("summary.toml", text.as_bytes())
+    }
+
+    fn write(&self, name: &str, bytes: &[u8]) -> Result<()> {
+        let path = self.directory.join(name);
+        write_atomic(&path, bytes).with_context(|| format!("{}: cannot write", path.display()))
+    }
+
+    pub fn frame_count(&self) -> usize {
+        self.frames.len() / 2
+    }
+}

@@ -1,0 +1,454 @@
+//! A simulation: the state, the model it was built from, and the time step, which reads top to
+//! bottom as the recipe of METHOD.md section 4 (see `Simulation::step`).
+
+use crate::action::{deterministic_sum, Connectivity, Quadrature, ShapeFunctionFailure, ShapeFunctions};
+use crate::boundary::Constraints;
+use crate::case::{CaseError, LoadedCase, Mode, TimeStepRule, VelocityTransfer};
+use crate::discretisation::{BodyRange, Discretisation};
+use crate::neighbourhoods::SearchBackend;
+use crate::shape_functions::LmeSettings;
+use crate::state::{MaterialPoints, Nodes};
+use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
+use std::fmt;
+use variational::{Material, Update};
+
+/// Relative residual of the consistent-mass velocity projection.
+pub const PROJECTION_TOLERANCE: f64 = 1e-12;
+
+/// Solver settings resolved from the case.
+#[derive(Clone, Debug)]
+pub struct Settings {
+    pub mode: Mode,
+    pub quadrature: Quadrature,
+    pub time_step: TimeStepRule,
+    pub cfl: f64,
+    pub fixed_dt: Option<f64>,
+    pub lme: LmeSettings,
+    pub lme_tolerance: f64,
+    pub reconnect_every: u64,
+    pub contact_radius: f64,
+    pub gravity: Vector3<f64>,
+    pub backend: SearchBackend,
+    pub end_time: f64,
+    pub velocity_transfer: VelocityTransfer,
+}
+
+/// A numerical failure, located: step, time, body, material point and cause.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverError {
+    pub step: u64,
+    pub time: f64,
+    pub body: String,
+    pub point: Option<usize>,
+    pub cause: String,
+}
+
+impl fmt::Display for SolverError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "step {}, t = {:.6e} s, body `{}`", self.step, self.time, self.body)?;
+        if let Some(p) = self.point {
+            write!(f, ", material point {p}")?;
+        }
+        write!(f, ": {}", self.cause)
+    }
+}
+
+impl std::error::Error for SolverError {}
+
+/// What one step did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepReport {
+    pub dt: f64,
+    /// The material point that limits the stable step (cfl rule).
+    pub limiting_point: usize,
+    /// Newton iterations of the implicit solve (0 for explicit steps).
+    pub newton_iterations: usize,
+    /// Max-ent Newton iterations summed over material points (reconnection steps).
+    pub lme_iterations: usize,
+    /// Conjugate-gradient iterations of the velocity projection (reconnection steps).
+    pub projection_iterations: usize,
+    pub energy_defect: f64,
+    pub reconnected: bool,
+}
+
+/// Energies and momenta of the whole system at one instant.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Diagnostics {
+    pub kinetic_energy: f64,
+    pub internal_energy: f64,
+    pub dissipated_energy: f64,
+    pub external_work: f64,
+    pub momentum: Vector3<f64>,
+    /// About the origin.
+    pub angular_momentum: Vector3<f64>,
+}
+
+impl Diagnostics {
+    /// `kinetic + internal + dissipated - external work`.
+    pub fn total_energy(&self) -> f64 {
+        self.kinetic_energy + self.internal_energy + self.dissipated_energy - self.external_work
+    }
+}
+
+/// The whole simulation state.
+pub struct Simulation {
+    pub settings: Settings,
+    pub materials: Vec<Box<dyn Material>>,
+    pub bodies: Vec<BodyRange>,
+    pub nodes: Nodes,
+    pub points: MaterialPoints,
+    pub shape: ShapeFunctions,
+    pub constraints: Constraints,
+    pub step: u64,
+    pub time: f64,
+    /// Work of the external forces since t = 0.
+    pub external_work: f64,
+    pub last: StepReport,
+}
+
+/// A body-level error while setting up: the case error it maps to.
+fn setup_error(loaded: &LoadedCase, key: String, reason: String) -> CaseError {
+    CaseError { file: loaded.path.display().to_string(), key, line: None, reason }
+}
+
+impl Simulation {
+    /// Discretise the case's bodies, set initial conditions and build the first shape functions.
+    pub fn new(loaded: &LoadedCase) -> Result<Self, anyhow::Error> {
+        let case = &loaded.case;
+        let mut materials = Vec::new();
+        for (i, card) in case.materials.iter().enumerate() {
+            materials.push(crate::materials::build(card).map_err(|r| setup_error(loaded, format!("materials[{i}]"), r))?);
+        }
+        let d = Discretisation::from_case(loaded)?;
+        let constraints = Constraints::from_case(loaded, &d)?;
+        let s = &case.solver;
+        let settings = Settings {
+            mode: case.run.mode,
+            quadrature: match case.run.mode {
+                Mode::Explicit => Quadrature::Trapezoidal,
+                Mode::Variational => Quadrature::AlphaPoint(0.5),
+            },
+            time_step: s.time_step,
+            cfl: s.cfl,
+            fixed_dt: s.dt,
+            lme: LmeSettings { gamma: s.gamma, ..LmeSettings::default() },
+            lme_tolerance: s.lme_tolerance,
+            reconnect_every: s.reconnect_every,
+            contact_radius: case.contact.radius,
+            gravity: Vector3::from(case.run.gravity),
+            backend: s.search,
+            end_time: case.run.end_time,
+            velocity_transfer: s.velocity_transfer,
+        };
+        if settings.mode == Mode::Variational {
+            anyhow::bail!("{}: --mode variational is not available yet: the variational Newton integrator is being built; use --mode explicit", loaded.path.display());
+        }
+        if settings.time_step == TimeStepRule::Energy {
+            anyhow::bail!("{}: key `solver.time_step`: \"energy\" (energy-conserving steps) is not available yet; use \"cfl\" or \"fixed\"", loaded.path.display());
+        }
+
+        let n_points = d.point_count();
+        let mut point_material = vec![0u16; n_points];
+        let mut internal = Vec::with_capacity(n_points);
+        let mut wave_speed = Vec::with_capacity(n_points);
+        for (card, range) in case.bodies.iter().zip(&d.bodies) {
+            let m = loaded.material_of(card);
+            let temperature = card.temperature.unwrap_or(298.0);
+            point_material[range.points.clone()].fill(m as u16);
+            internal.extend(std::iter::repeat_n(materials[m].initial_state(temperature), range.points.len()));
+            wave_speed.extend(std::iter::repeat_n(materials[m].reference_wave_speed(temperature), range.points.len()));
+        }
+        let points = MaterialPoints {
+            reference_position: d.point_position.clone(),
+            velocity: vec![Vector3::zeros(); n_points],
+            mass: d.point_mass.clone(),
+            reference_volume: d.point_volume.clone(),
+            volume: d.point_volume.clone(),
+            deformation: vec![Matrix3::identity(); n_points],
+            deformation_at_reconnection: vec![Matrix3::identity(); n_points],
+            internal,
+            cauchy_stress: vec![Matrix3::zeros(); n_points],
+            first_piola_stress: vec![Matrix3::zeros(); n_points],
+            stored_energy: vec![0.0; n_points],
+            dissipated_energy: vec![0.0; n_points],
+            wave_speed,
+            spacing: d.point_spacing.clone(),
+            multiplier: vec![Vector3::zeros(); n_points],
+            material: point_material,
+            body: d.point_body.clone(),
+            failed: vec![false; n_points],
+            position: d.point_position,
+        };
+        let n_nodes = d.node_position.len();
+        let nodes = Nodes {
+            reference_position: d.node_position.clone(),
+            velocity: vec![Vector3::zeros(); n_nodes],
+            mass: vec![0.0; n_nodes],
+            force: vec![Vector3::zeros(); n_nodes],
+            external_force: vec![Vector3::zeros(); n_nodes],
+            body: d.node_body,
+            position: d.node_position,
+        };
+        let mut sim = Self {
+            settings,
+            materials,
+            bodies: d.bodies,
+            nodes,
+            points,
+            shape: ShapeFunctions::default(),
+            constraints,
+            step: 0,
+            time: 0.0,
+            external_work: 0.0,
+            last: StepReport::default(),
+        };
+        sim.shape = sim.build_shape_functions()?;
+        sim.nodes.mass = sim.shape.gather_scalar(&sim.points.mass, n_nodes);
+        // Initial velocities are a field: evaluate it at the nodes (exact for affine fields),
+        // then interpolate to the material points.
+        for (card, range) in case.bodies.iter().zip(&sim.bodies) {
+            let com = sim.centre_of_mass(range.points.clone());
+            let (v0, omega) = (Vector3::from(card.velocity), Vector3::from(card.angular_velocity));
+            for a in range.nodes.clone() {
+                sim.nodes.velocity[a] = v0 + omega.cross(&(sim.nodes.position[a] - com));
+            }
+        }
+        sim.constraints.apply(&mut sim.nodes.velocity);
+        sim.points.velocity = sim.shape.interpolate(&sim.nodes.velocity);
+        sim.update_forces_after_reconnection();
+        Ok(sim)
+    }
+
+    fn centre_of_mass(&self, points: std::ops::Range<usize>) -> Vector3<f64> {
+        let m: f64 = self.points.mass[points.clone()].iter().sum();
+        points.map(|p| self.points.position[p] * self.points.mass[p]).sum::<Vector3<f64>>() / m
+    }
+
+    /// Body name of a material point.
+    pub fn body_of_point(&self, p: usize) -> &str {
+        &self.bodies[self.points.body[p] as usize].name
+    }
+
+    fn error(&self, point: Option<usize>, cause: String) -> SolverError {
+        let body = point.map(|p| self.body_of_point(p).to_string()).unwrap_or_else(|| "-".into());
+        SolverError { step: self.step, time: self.time, body, point, cause }
+    }
+
+    fn build_shape_functions(&mut self) -> Result<ShapeFunctions, SolverError> {
+        let connectivity = Connectivity {
+            node_position: &self.nodes.position,
+            node_body: &self.nodes.body,
+            point_position: &self.points.position,
+            point_body: &self.points.body,
+            point_spacing: &self.points.spacing,
+            contact_radius: self.settings.contact_radius,
+            lme_tolerance: self.settings.lme_tolerance,
+            backend: self.settings.backend,
+        };
+        let mut multiplier = std::mem::take(&mut self.points.multiplier);
+        let result = ShapeFunctions::reconnect(&connectivity, &self.settings.lme, &mut multiplier);
+        self.points.multiplier = multiplier;
+        result.map_err(|ShapeFunctionFailure { point, error }| self.error(Some(point), format!("shape functions: {error}")))
+    }
+
+    /// Stable step `cfl * min_p l_p / c_p` with `l_p = h_p det(F_p)^(1/3)`, and its limiting point.
+    pub fn stable_step(&self) -> (f64, usize) {
+        let p = &self.points;
+        let (ratio, limiting) = (0..p.len())
+            .into_par_iter()
+            .filter(|&i| !p.failed[i])
+            .map(|i| (p.spacing[i] * p.deformation[i].determinant().max(0.0).cbrt() / p.wave_speed[i], i))
+            .reduce(|| (f64::INFINITY, usize::MAX), |a, b| if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) { b } else { a });
+        (self.settings.cfl * ratio, limiting)
+    }
+
+    /// `T_p = V_p0 P_p F_{p,r}^T`: the stress measure that the force gather needs.
+    fn force_stress(&self, first_piola: &[Matrix3<f64>]) -> Vec<Matrix3<f64>> {
+        let p = &self.points;
+        (0..p.len())
+            .into_par_iter()
+            .map(|i| if p.failed[i] { Matrix3::zeros() } else { first_piola[i] * p.deformation_at_reconnection[i].transpose() * p.reference_volume[i] })
+            .collect()
+    }
+
+    /// Body forces `m_a g` at the nodes.
+    fn external_forces(&self) -> Vec<Vector3<f64>> {
+        let g = self.settings.gravity;
+        self.nodes.mass.iter().map(|m| g * *m).collect()
+    }
+
+    /// Nodal forces of the current configuration with the current shape functions.
+    fn update_forces_after_reconnection(&mut self) {
+        let stress = self.force_stress(&self.points.first_piola_stress);
+        let internal = self.shape.internal_force(&stress, self.nodes.len());
+        self.nodes.external_force = self.external_forces();
+        self.nodes.force = internal.iter().zip(&self.nodes.external_force).map(|(fi, fe)| fi + fe).collect();
+    }
+
+    /// Constitutive updates at trial deformation gradients (nothing is committed).
+    fn constitutive_updates(&self, deformation: &[Matrix3<f64>], h: f64) -> Result<Vec<Update>, SolverError> {
+        let p = &self.points;
+        let results: Vec<Result<Update, (usize, String)>> = (0..p.len())
+            .into_par_iter()
+            .map(|i| {
+                self.materials[p.material[i] as usize].update(&deformation[i], &p.internal[i], h).map_err(|e| (i, e.to_string()))
+            })
+            .collect();
+        results.into_iter().collect::<Result<Vec<_>, _>>().map_err(|(i, cause)| self.error(Some(i), cause))
+    }
+
+    fn step_size(&self) -> Result<(f64, usize), SolverError> {
+        let (stable, limiting) = self.stable_step();
+        let h = match self.settings.time_step {
+            TimeStepRule::Fixed => self.settings.fixed_dt.expect("validated"),
+            _ => stable,
+        };
+        if !(h.is_finite() && h > 0.0) {
+            let point = (limiting != usize::MAX).then_some(limiting);
+            return Err(self.error(point, format!("time step collapsed to {h:e} s")));
+        }
+        // Land exactly on the end time.
+        let remaining = self.settings.end_time - self.time;
+        Ok((if remaining < 1.5 * h && remaining > 0.0 { remaining.min(h) } else { h }, limiting))
+    }
+
+    /// One time step. The recipe of METHOD.md section 4:
+    /// step size -> solve the discrete Euler-Lagrange equation for x_{k+1} -> step mapping and
+    /// constitutive updates (trial) -> forces at x_{k+1} -> momentum p_{k+1} -> commit ->
+    /// reconnect (neighbourhoods, shape functions, mass and momentum transfer) when due.
+    pub fn advance(&mut self) -> Result<StepReport, SolverError> {
+        let (h, limiting_point) = self.step_size()?;
+        let quadrature = self.settings.quadrature;
+        debug_assert!(quadrature.is_explicit(), "implicit quadratures take the Newton path");
+        let n = self.nodes.len();
+        let inv_mass: Vec<f64> = self.nodes.mass.iter().map(|m| if *m > 0.0 { 1.0 / m } else { 0.0 }).collect();
+
+        // p_k = -D1 L_k(x_k, y): m (y - x_k) / h = p_k + h w_0 f_k (diagonal, exact).
+        let w0 = quadrature.start_weight();
+        let mut velocity_mid: Vec<Vector3<f64>> =
+            (0..n).map(|a| self.nodes.velocity[a] + self.nodes.force[a] * (h * w0 * inv_mass[a])).collect();
+        self.constraints.apply(&mut velocity_mid);
+        let next_position: Vec<Vector3<f64>> = (0..n).map(|a| self.nodes.position[a] + velocity_mid[a] * h).collect();
+
+        // Step mapping and constitutive updates at x_{k+1} (trial).
+        let (point_position, step_gradient) = self.shape.map_points(&next_position);
+        let deformation: Vec<Matrix3<f64>> =
+            step_gradient.par_iter().zip(&self.points.deformation_at_reconnection).map(|(g, fr)| g * fr).collect();
+        let updates = self.constitutive_updates(&deformation, h)?;
+
+        // p_{k+1} = D2 L_k: m v_{k+1} = m (x_{k+1} - x_k) / h + h w_1 f(x_{k+1}).
+        let first_piola: Vec<Matrix3<f64>> = updates.iter().map(|u| u.first_piola).collect();
+        let internal = self.shape.internal_force(&self.force_stress(&first_piola), n);
+        let external = self.external_forces();
+        let w1 = quadrature.end_weight();
+        let force: Vec<Vector3<f64>> = internal.iter().zip(&external).map(|(fi, fe)| fi + fe).collect();
+        let mut velocity: Vec<Vector3<f64>> = (0..n).map(|a| velocity_mid[a] + force[a] * (h * w1 * inv_mass[a])).collect();
+        self.constraints.apply(&mut velocity);
+        self.external_work += deterministic_sum(n, |a| {
+            (self.nodes.external_force[a] + external[a]).dot(&(next_position[a] - self.nodes.position[a])) * 0.5
+        });
+
+        // Commit.
+        if let Some(a) = next_position.iter().position(|x| !x.iter().all(|c| c.is_finite())) {
+            let p = self.shape.neighbourhoods.node_pairs.get(self.shape.neighbourhoods.node_offsets[a] as usize).map(|&k| self.shape.neighbourhoods.pair_point[k as usize] as usize);
+            return Err(self.error(p, format!("node {a} has a non-finite position")));
+        }
+        self.nodes.position = next_position;
+        self.nodes.force = force;
+        self.nodes.external_force = external;
+        let p = &mut self.points;
+        for (i, u) in updates.into_iter().enumerate() {
+            p.volume[i] = p.reference_volume[i] * deformation[i].determinant();
+            p.internal[i] = u.state;
+            p.cauchy_stress[i] = if p.failed[i] { Matrix3::zeros() } else { u.cauchy };
+            p.first_piola_stress[i] = u.first_piola;
+            p.stored_energy[i] = u.stored_energy;
+            p.dissipated_energy[i] += u.dissipated_energy;
+            p.wave_speed[i] = u.wave_speed;
+        }
+        p.position = point_position;
+        p.deformation = deformation;
+        self.points.velocity = match self.settings.velocity_transfer {
+            VelocityTransfer::Flip => {
+                let increment: Vec<Vector3<f64>> = (0..n).map(|a| velocity[a] - self.nodes.velocity[a]).collect();
+                let dv = self.shape.interpolate(&increment);
+                self.points.velocity.iter().zip(&dv).map(|(v, d)| v + d).collect()
+            }
+            VelocityTransfer::Pic | VelocityTransfer::Projection => self.shape.interpolate(&velocity),
+        };
+        self.nodes.velocity = velocity;
+        self.step += 1;
+        self.time += h;
+
+        let reconnect = self.settings.reconnect_every > 0 && self.step % self.settings.reconnect_every == 0;
+        let (mut lme_iterations, mut projection_iterations) = (0, 0);
+        if reconnect {
+            self.shape = self.build_shape_functions()?;
+            lme_iterations = self.shape.newton_iterations;
+            self.points.deformation_at_reconnection.clone_from(&self.points.deformation);
+            self.nodes.mass = self.shape.gather_scalar(&self.points.mass, n);
+            projection_iterations = self.transfer_velocities();
+            self.update_forces_after_reconnection();
+        }
+        self.last = StepReport {
+            dt: h,
+            limiting_point,
+            newton_iterations: 0,
+            lme_iterations,
+            projection_iterations,
+            energy_defect: 0.0,
+            reconnected: reconnect,
+        };
+        Ok(self.last)
+    }
+
+    /// Nodal velocities on the new shape functions from the material points' velocities;
+    /// returns the projection's iterations (0 for the averaging transfers).
+    fn transfer_velocities(&mut self) -> usize {
+        let n = self.nodes.len();
+        let iterations = match self.settings.velocity_transfer {
+            VelocityTransfer::Pic | VelocityTransfer::Flip => {
+                // v_a = sum_p m_p v_p N_a / m_a: linear momentum exactly (partition of unity),
+                // angular momentum exactly (linear reproduction).
+                let momentum: Vec<Vector3<f64>> = self.points.mass.iter().zip(&self.points.velocity).map(|(m, v)| v * *m).collect();
+                let nodal = self.shape.gather_vector(&momentum, n);
+                self.nodes.velocity = nodal.iter().zip(&self.nodes.mass).map(|(p, m)| if *m > 0.0 { p / *m } else { Vector3::zeros() }).collect();
+                0
+            }
+            VelocityTransfer::Projection => {
+                let mut v = std::mem::take(&mut self.nodes.velocity);
+                let it = self.shape.project(&self.points.mass, &self.nodes.mass, &self.points.velocity, &mut v, PROJECTION_TOLERANCE, 200);
+                self.nodes.velocity = v;
+                it
+            }
+        };
+        self.constraints.apply(&mut self.nodes.velocity);
+        iterations
+    }
+
+    /// Energies and momenta now (nodal kinetic energy and momenta: the integrator's own).
+    pub fn diagnostics(&self) -> Diagnostics {
+        let (nodes, points) = (&self.nodes, &self.points);
+        Diagnostics {
+            kinetic_energy: deterministic_sum(nodes.len(), |a| 0.5 * nodes.mass[a] * nodes.velocity[a].norm_squared()),
+            internal_energy: deterministic_sum(points.len(), |p| points.reference_volume[p] * points.stored_energy[p]),
+            dissipated_energy: deterministic_sum(points.len(), |p| points.reference_volume[p] * points.dissipated_energy[p]),
+            external_work: self.external_work,
+            momentum: deterministic_sum(nodes.len(), |a| nodes.velocity[a] * nodes.mass[a]),
+            angular_momentum: deterministic_sum(nodes.len(), |a| nodes.position[a].cross(&(nodes.velocity[a] * nodes.mass[a]))),
+        }
+    }
+
+    /// Per body: mass, centre of mass and mass-averaged velocity of its material points, and its
+    /// failed points.
+    pub fn body_summary(&self, b: usize) -> (f64, Vector3<f64>, Vector3<f64>, usize) {
+        let r = self.bodies[b].points.clone();
+        let p = &self.points;
+        let mass: f64 = p.mass[r.clone()].iter().sum();
+        let com = r.clone().map(|i| p.position[i] * p.mass[i]).sum::<Vector3<f64>>() / mass;
+        let velocity = r.clone().map(|i| p.velocity[i] * p.mass[i]).sum::<Vector3<f64>>() / mass;
+        let failed = p.failed[r].iter().filter(|f| **f).count();
+        (mass, com, velocity, failed)
+    }
+}

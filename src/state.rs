@@ -1,0 +1,76 @@
+//! The persistent state of a simulation, as flat arrays (structure of arrays) indexed by node
+//! or by material point. Scratch memory of the step lives elsewhere (`action::Scratch`).
+//!
+//! Invariants: material-point masses never change (weak mass conservation); volumes follow
+//! `V_p = det(F_p) V_p0`; `point_deformation_at_reconnection` and the shape functions belong to
+//! the same configuration (the last reconnection), from which the step mapping starts.
+
+use nalgebra::{Matrix3, Vector3};
+use variational::InternalState;
+
+/// Nodes: they carry the motion.
+#[derive(Clone, Debug, Default)]
+pub struct Nodes {
+    pub position: Vec<Vector3<f64>>,
+    pub reference_position: Vec<Vector3<f64>>,
+    pub velocity: Vec<Vector3<f64>>,
+    /// Lumped mass `m_a = sum_p m_p N_a(x_p)` (of the current shape functions).
+    pub mass: Vec<f64>,
+    /// Total force `-dU/dx_a + f_ext` at the current configuration with the current shape
+    /// functions: the first half-kick of the next step uses it.
+    pub force: Vec<Vector3<f64>>,
+    /// External (body) force part of `force`, for the external work.
+    pub external_force: Vec<Vector3<f64>>,
+    pub body: Vec<u32>,
+}
+
+impl Nodes {
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+}
+
+/// Material points: they carry mass, volume, deformation and all internal state.
+#[derive(Clone, Debug, Default)]
+pub struct MaterialPoints {
+    pub position: Vec<Vector3<f64>>,
+    pub reference_position: Vec<Vector3<f64>>,
+    pub velocity: Vec<Vector3<f64>>,
+    pub mass: Vec<f64>,
+    pub reference_volume: Vec<f64>,
+    pub volume: Vec<f64>,
+    /// Deformation gradient `F_p` at `t_k`.
+    pub deformation: Vec<Matrix3<f64>>,
+    /// `F_p` at the last reconnection: the step mapping is relative to that configuration.
+    pub deformation_at_reconnection: Vec<Matrix3<f64>>,
+    /// Internal variables at `t_k` (committed only once a step is accepted).
+    pub internal: Vec<InternalState>,
+    pub cauchy_stress: Vec<Matrix3<f64>>,
+    pub first_piola_stress: Vec<Matrix3<f64>>,
+    /// Stored (free) energy per unit reference volume at `t_k`.
+    pub stored_energy: Vec<f64>,
+    /// Work dissipated since t = 0, per unit reference volume.
+    pub dissipated_energy: Vec<f64>,
+    pub wave_speed: Vec<f64>,
+    /// Reference nodal spacing `h_p` (sets `beta = gamma / h_p^2`).
+    pub spacing: Vec<f64>,
+    /// LME multiplier (scaled), kept as the warm start of the next reconnection.
+    pub multiplier: Vec<Vector3<f64>>,
+    pub material: Vec<u16>,
+    pub body: Vec<u32>,
+    pub failed: Vec<bool>,
+}
+
+impl MaterialPoints {
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+}
