@@ -67,7 +67,11 @@ pub struct ShapeFunctions {
 const CHUNK: usize = 512;
 
 /// Split `data` (aligned with the pairs) into the pair ranges of consecutive point chunks.
-fn pair_chunks_mut<'a, T>(offsets: &[u32], mut data: &'a mut [T], chunk: usize) -> Vec<(std::ops::Range<usize>, &'a mut [T])> {
+fn pair_chunks_mut<'a, T>(
+    offsets: &[u32],
+    mut data: &'a mut [T],
+    chunk: usize,
+) -> Vec<(std::ops::Range<usize>, &'a mut [T])> {
     let n_points = offsets.len() - 1;
     let mut out = Vec::with_capacity(n_points.div_ceil(chunk));
     let mut start = 0;
@@ -104,8 +108,13 @@ pub struct Connectivity<'a> {
 impl ShapeFunctions {
     /// Reconnect: neighbourhoods by range search, then LME values and gradients at every
     /// material point (warm-started from and updating `multiplier`).
-    pub fn reconnect(c: &Connectivity, settings: &LmeSettings, multiplier: &mut [Vector3<f64>]) -> Result<Self, ShapeFunctionFailure> {
-        let support: Vec<f64> = c.point_spacing.par_iter().map(|h| neighbourhood_radius(*h, settings.gamma, c.lme_tolerance)).collect();
+    pub fn reconnect(
+        c: &Connectivity,
+        settings: &LmeSettings,
+        multiplier: &mut [Vector3<f64>],
+    ) -> Result<Self, ShapeFunctionFailure> {
+        let support: Vec<f64> =
+            c.point_spacing.par_iter().map(|h| neighbourhood_radius(*h, settings.gamma, c.lme_tolerance)).collect();
         let query = NeighbourQuery {
             node_position: c.node_position,
             node_body: c.node_body,
@@ -163,7 +172,12 @@ impl ShapeFunctions {
         let h = &self.neighbourhoods;
         (0..n_nodes)
             .into_par_iter()
-            .map(|a| h.pairs_of_node(a).iter().map(|&k| per_point[h.pair_point[k as usize] as usize] * self.value[k as usize]).sum())
+            .map(|a| {
+                h.pairs_of_node(a)
+                    .iter()
+                    .map(|&k| per_point[h.pair_point[k as usize] as usize] * self.value[k as usize])
+                    .sum()
+            })
             .collect()
     }
 
@@ -172,7 +186,12 @@ impl ShapeFunctions {
         let h = &self.neighbourhoods;
         (0..n_nodes)
             .into_par_iter()
-            .map(|a| h.pairs_of_node(a).iter().map(|&k| per_point[h.pair_point[k as usize] as usize] * self.value[k as usize]).sum())
+            .map(|a| {
+                h.pairs_of_node(a)
+                    .iter()
+                    .map(|&k| per_point[h.pair_point[k as usize] as usize] * self.value[k as usize])
+                    .sum()
+            })
             .collect()
     }
 
@@ -223,8 +242,10 @@ impl ShapeFunctions {
 /// then the chunk sums in order, whatever the thread count.
 pub fn deterministic_sum<T: Send + std::iter::Sum<T>>(n: usize, f: impl Fn(usize) -> T + Sync) -> T {
     const SUM_CHUNK: usize = 4096;
-    let partial: Vec<T> =
-        (0..n.div_ceil(SUM_CHUNK)).into_par_iter().map(|c| (c * SUM_CHUNK..((c + 1) * SUM_CHUNK).min(n)).map(&f).sum()).collect();
+    let partial: Vec<T> = (0..n.div_ceil(SUM_CHUNK))
+        .into_par_iter()
+        .map(|c| (c * SUM_CHUNK..((c + 1) * SUM_CHUNK).min(n)).map(&f).sum())
+        .collect();
     partial.into_iter().sum()
 }
 
@@ -239,9 +260,52 @@ impl ShapeFunctions {
     /// L2 (consistent-mass) projection of material-point velocities onto the nodal basis:
     /// solve `M_c v = sum_p m_p v_p N_a(x_p)` by conjugate gradients preconditioned with the
     /// lumped mass, from the guess `v` (overwritten). Exact for every velocity field the shape
-    /// functions reproduce (rigid motions, linear fields); linear momentum is conserved since
-    /// the columns of `M_c` sum to the lumped masses. Returns the iterations taken.
+    /// functions reproduce (rigid motions, linear fields). The columns of `M_c` sum to the
+    /// lumped masses, so the exact solution conserves linear momentum; since CG stops at a
+    /// tolerance, a rigid-body correction (a uniform velocity and a rotation about the nodal
+    /// centre of mass) then restores the given linear and angular momentum (the nodal ones
+    /// before reconnection) to round-off. Returns the iterations taken.
+    #[allow(clippy::too_many_arguments)]
     pub fn project(
+        &self,
+        point_mass: &[f64],
+        node_position: &[Vector3<f64>],
+        lumped_mass: &[f64],
+        point_velocity: &[Vector3<f64>],
+        (target_p, target_l): (Vector3<f64>, Vector3<f64>),
+        v: &mut [Vector3<f64>],
+        tolerance: f64,
+        max_iterations: usize,
+    ) -> usize {
+        let iterations =
+            self.conjugate_gradients(point_mass, lumped_mass, point_velocity, v, tolerance, max_iterations);
+        let n = v.len();
+        let total_mass = deterministic_sum(n, |a| lumped_mass[a]);
+        if total_mass <= 0.0 {
+            return iterations;
+        }
+        let centre = deterministic_sum(n, |a| node_position[a] * lumped_mass[a]) / total_mass;
+        let dv = (target_p - deterministic_sum(n, |a| v[a] * lumped_mass[a])) / total_mass;
+        for x in v.iter_mut() {
+            *x += dv;
+        }
+        let l = deterministic_sum(n, |a| (node_position[a] - centre).cross(&(v[a] * lumped_mass[a])));
+        let target_l_centre = target_l - centre.cross(&target_p);
+        let inertia = deterministic_sum(n, |a| {
+            let r = node_position[a] - centre;
+            (Matrix3::identity() * r.norm_squared() - r * r.transpose()) * lumped_mass[a]
+        });
+        if let Some(inv) = inertia.try_inverse() {
+            let dw = inv * (target_l_centre - l);
+            for (x, xa) in v.iter_mut().zip(node_position) {
+                *x += dw.cross(&(xa - centre));
+            }
+        }
+        iterations
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn conjugate_gradients(
         &self,
         point_mass: &[f64],
         lumped_mass: &[f64],

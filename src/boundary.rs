@@ -31,7 +31,11 @@ impl Constraints {
         for (i, bc) in loaded.case.boundary.iter().enumerate() {
             let body = d.bodies.iter().find(|b| b.name == bc.body).expect("validated");
             let nodes = &d.node_position[body.nodes.clone()];
-            let (lo, hi) = nodes.iter().fold((Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)), |(lo, hi), x| (lo.inf(x), hi.sup(x)));
+            let (lo, hi) = nodes
+                .iter()
+                .fold((Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)), |(lo, hi), x| {
+                    (lo.inf(x), hi.sup(x))
+                });
             let tolerance = bc.region.tolerance.unwrap_or(1e-6 * (hi - lo).norm());
             let (point, normal) = bc.region.plane().expect("validated: one selector");
             let (point, normal) = (Vector3::from(point), Vector3::from(normal));

@@ -38,7 +38,8 @@ impl Conservation {
 
     fn record(&mut self, d: &Diagnostics) {
         self.max_energy_error = self.max_energy_error.max((d.total_energy() - self.initial.total_energy()).abs());
-        self.energy_scale = self.energy_scale.max(d.kinetic_energy + d.internal_energy + d.dissipated_energy + d.external_work.abs());
+        self.energy_scale =
+            self.energy_scale.max(d.kinetic_energy + d.internal_energy + d.dissipated_energy + d.external_work.abs());
         self.momentum_scale = self.momentum_scale.max(d.momentum.norm());
         self.final_momentum_error = (d.momentum - self.initial.momentum).norm();
     }
@@ -115,7 +116,12 @@ pub fn run(
                         next_output += output_interval;
                     }
                 }
-                progress(&Progress { sim, diagnostics: &d, conservation: &conservation, wall_seconds: start.elapsed().as_secs_f64() });
+                progress(&Progress {
+                    sim,
+                    diagnostics: &d,
+                    conservation: &conservation,
+                    wall_seconds: start.elapsed().as_secs_f64(),
+                });
             }
             Err(e) => {
                 outcome = Outcome::Failed(e);

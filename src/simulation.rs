@@ -13,8 +13,11 @@ use rayon::prelude::*;
 use std::fmt;
 use variational::{Material, Update};
 
-/// Relative residual of the consistent-mass velocity projection.
-pub const PROJECTION_TOLERANCE: f64 = 1e-12;
+/// Relative residual of the consistent-mass velocity projection. The warm start (the nodal
+/// velocities before reconnection) usually meets it at once; the momentum correction makes
+/// conservation independent of it.
+pub const PROJECTION_TOLERANCE: f64 = 1e-6;
+pub const PROJECTION_MAX_ITERATIONS: usize = 100;
 
 /// Solver settings resolved from the case.
 #[derive(Clone, Debug)]
@@ -118,7 +121,8 @@ impl Simulation {
         let case = &loaded.case;
         let mut materials = Vec::new();
         for (i, card) in case.materials.iter().enumerate() {
-            materials.push(crate::materials::build(card).map_err(|r| setup_error(loaded, format!("materials[{i}]"), r))?);
+            materials
+                .push(crate::materials::build(card).map_err(|r| setup_error(loaded, format!("materials[{i}]"), r))?);
         }
         let d = Discretisation::from_case(loaded)?;
         let constraints = Constraints::from_case(loaded, &d)?;
@@ -205,17 +209,28 @@ impl Simulation {
         };
         sim.shape = sim.build_shape_functions()?;
         sim.nodes.mass = sim.shape.gather_scalar(&sim.points.mass, n_nodes);
-        // Initial velocities are a field: evaluate it at the nodes (exact for affine fields),
-        // then interpolate to the material points.
+        // Initial velocities are a field per body: the material points take it exactly, the
+        // nodes take it as the start of the velocity transfer (exact for rigid motions, and an
+        // average where bodies already share nodes).
         for (card, range) in case.bodies.iter().zip(&sim.bodies) {
             let com = sim.centre_of_mass(range.points.clone());
             let (v0, omega) = (Vector3::from(card.velocity), Vector3::from(card.angular_velocity));
             for a in range.nodes.clone() {
                 sim.nodes.velocity[a] = v0 + omega.cross(&(sim.nodes.position[a] - com));
             }
+            for p in range.points.clone() {
+                sim.points.velocity[p] = v0 + omega.cross(&(sim.points.position[p] - com));
+            }
         }
-        sim.constraints.apply(&mut sim.nodes.velocity);
-        sim.points.velocity = sim.shape.interpolate(&sim.nodes.velocity);
+        let (mass, position, velocity) = (&sim.points.mass, &sim.points.position, &sim.points.velocity);
+        let momenta = (
+            deterministic_sum(mass.len(), |p| velocity[p] * mass[p]),
+            deterministic_sum(mass.len(), |p| position[p].cross(&(velocity[p] * mass[p]))),
+        );
+        sim.transfer_velocities(momenta);
+        if sim.settings.velocity_transfer != VelocityTransfer::Flip {
+            sim.points.velocity = sim.shape.interpolate(&sim.nodes.velocity);
+        }
         sim.update_forces_after_reconnection();
         Ok(sim)
     }
@@ -249,7 +264,9 @@ impl Simulation {
         let mut multiplier = std::mem::take(&mut self.points.multiplier);
         let result = ShapeFunctions::reconnect(&connectivity, &self.settings.lme, &mut multiplier);
         self.points.multiplier = multiplier;
-        result.map_err(|ShapeFunctionFailure { point, error }| self.error(Some(point), format!("shape functions: {error}")))
+        result.map_err(|ShapeFunctionFailure { point, error }| {
+            self.error(Some(point), format!("shape functions: {error}"))
+        })
     }
 
     /// Stable step `cfl * min_p l_p / c_p` with `l_p = h_p det(F_p)^(1/3)`, and its limiting point.
@@ -268,7 +285,13 @@ impl Simulation {
         let p = &self.points;
         (0..p.len())
             .into_par_iter()
-            .map(|i| if p.failed[i] { Matrix3::zeros() } else { first_piola[i] * p.deformation_at_reconnection[i].transpose() * p.reference_volume[i] })
+            .map(|i| {
+                if p.failed[i] {
+                    Matrix3::zeros()
+                } else {
+                    first_piola[i] * p.deformation_at_reconnection[i].transpose() * p.reference_volume[i]
+                }
+            })
             .collect()
     }
 
@@ -292,7 +315,9 @@ impl Simulation {
         let results: Vec<Result<Update, (usize, String)>> = (0..p.len())
             .into_par_iter()
             .map(|i| {
-                self.materials[p.material[i] as usize].update(&deformation[i], &p.internal[i], h).map_err(|e| (i, e.to_string()))
+                self.materials[p.material[i] as usize]
+                    .update(&deformation[i], &p.internal[i], h)
+                    .map_err(|e| (i, e.to_string()))
             })
             .collect();
         results.into_iter().collect::<Result<Vec<_>, _>>().map_err(|(i, cause)| self.error(Some(i), cause))
@@ -343,7 +368,8 @@ impl Simulation {
         let external = self.external_forces();
         let w1 = quadrature.end_weight();
         let force: Vec<Vector3<f64>> = internal.iter().zip(&external).map(|(fi, fe)| fi + fe).collect();
-        let mut velocity: Vec<Vector3<f64>> = (0..n).map(|a| velocity_mid[a] + force[a] * (h * w1 * inv_mass[a])).collect();
+        let mut velocity: Vec<Vector3<f64>> =
+            (0..n).map(|a| velocity_mid[a] + force[a] * (h * w1 * inv_mass[a])).collect();
         self.constraints.apply(&mut velocity);
         self.external_work += deterministic_sum(n, |a| {
             (self.nodes.external_force[a] + external[a]).dot(&(next_position[a] - self.nodes.position[a])) * 0.5
@@ -351,7 +377,12 @@ impl Simulation {
 
         // Commit.
         if let Some(a) = next_position.iter().position(|x| !x.iter().all(|c| c.is_finite())) {
-            let p = self.shape.neighbourhoods.node_pairs.get(self.shape.neighbourhoods.node_offsets[a] as usize).map(|&k| self.shape.neighbourhoods.pair_point[k as usize] as usize);
+            let p = self
+                .shape
+                .neighbourhoods
+                .node_pairs
+                .get(self.shape.neighbourhoods.node_offsets[a] as usize)
+                .map(|&k| self.shape.neighbourhoods.pair_point[k as usize] as usize);
             return Err(self.error(p, format!("node {a} has a non-finite position")));
         }
         self.nodes.position = next_position;
@@ -384,11 +415,12 @@ impl Simulation {
         let reconnect = self.settings.reconnect_every > 0 && self.step % self.settings.reconnect_every == 0;
         let (mut lme_iterations, mut projection_iterations) = (0, 0);
         if reconnect {
+            let before = self.diagnostics();
             self.shape = self.build_shape_functions()?;
             lme_iterations = self.shape.newton_iterations;
             self.points.deformation_at_reconnection.clone_from(&self.points.deformation);
             self.nodes.mass = self.shape.gather_scalar(&self.points.mass, n);
-            projection_iterations = self.transfer_velocities();
+            projection_iterations = self.transfer_velocities((before.momentum, before.angular_momentum));
             self.update_forces_after_reconnection();
         }
         self.last = StepReport {
@@ -405,20 +437,35 @@ impl Simulation {
 
     /// Nodal velocities on the new shape functions from the material points' velocities;
     /// returns the projection's iterations (0 for the averaging transfers).
-    fn transfer_velocities(&mut self) -> usize {
+    /// The projection keeps the nodal `momenta` = (linear, angular) of before the reconnection.
+    fn transfer_velocities(&mut self, momenta: (Vector3<f64>, Vector3<f64>)) -> usize {
         let n = self.nodes.len();
         let iterations = match self.settings.velocity_transfer {
             VelocityTransfer::Pic | VelocityTransfer::Flip => {
                 // v_a = sum_p m_p v_p N_a / m_a: linear momentum exactly (partition of unity),
                 // angular momentum exactly (linear reproduction).
-                let momentum: Vec<Vector3<f64>> = self.points.mass.iter().zip(&self.points.velocity).map(|(m, v)| v * *m).collect();
+                let momentum: Vec<Vector3<f64>> =
+                    self.points.mass.iter().zip(&self.points.velocity).map(|(m, v)| v * *m).collect();
                 let nodal = self.shape.gather_vector(&momentum, n);
-                self.nodes.velocity = nodal.iter().zip(&self.nodes.mass).map(|(p, m)| if *m > 0.0 { p / *m } else { Vector3::zeros() }).collect();
+                self.nodes.velocity = nodal
+                    .iter()
+                    .zip(&self.nodes.mass)
+                    .map(|(p, m)| if *m > 0.0 { p / *m } else { Vector3::zeros() })
+                    .collect();
                 0
             }
             VelocityTransfer::Projection => {
                 let mut v = std::mem::take(&mut self.nodes.velocity);
-                let it = self.shape.project(&self.points.mass, &self.nodes.mass, &self.points.velocity, &mut v, PROJECTION_TOLERANCE, 200);
+                let it = self.shape.project(
+                    &self.points.mass,
+                    &self.nodes.position,
+                    &self.nodes.mass,
+                    &self.points.velocity,
+                    momenta,
+                    &mut v,
+                    PROJECTION_TOLERANCE,
+                    PROJECTION_MAX_ITERATIONS,
+                );
                 self.nodes.velocity = v;
                 it
             }
@@ -433,10 +480,14 @@ impl Simulation {
         Diagnostics {
             kinetic_energy: deterministic_sum(nodes.len(), |a| 0.5 * nodes.mass[a] * nodes.velocity[a].norm_squared()),
             internal_energy: deterministic_sum(points.len(), |p| points.reference_volume[p] * points.stored_energy[p]),
-            dissipated_energy: deterministic_sum(points.len(), |p| points.reference_volume[p] * points.dissipated_energy[p]),
+            dissipated_energy: deterministic_sum(points.len(), |p| {
+                points.reference_volume[p] * points.dissipated_energy[p]
+            }),
             external_work: self.external_work,
             momentum: deterministic_sum(nodes.len(), |a| nodes.velocity[a] * nodes.mass[a]),
-            angular_momentum: deterministic_sum(nodes.len(), |a| nodes.position[a].cross(&(nodes.velocity[a] * nodes.mass[a]))),
+            angular_momentum: deterministic_sum(nodes.len(), |a| {
+                nodes.position[a].cross(&(nodes.velocity[a] * nodes.mass[a]))
+            }),
         }
     }
 

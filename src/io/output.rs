@@ -26,7 +26,8 @@ pub struct OutputWriter {
 impl OutputWriter {
     /// Prepare `directory` (created if needed) for the requested VTK `fields`.
     pub fn new(directory: &Path, fields: &[String]) -> Result<Self> {
-        std::fs::create_dir_all(directory.join("vtk")).with_context(|| format!("{}: cannot create the output directory", directory.display()))?;
+        std::fs::create_dir_all(directory.join("vtk"))
+            .with_context(|| format!("{}: cannot create the output directory", directory.display()))?;
         Ok(Self {
             directory: directory.to_path_buf(),
             fields: fields.to_vec(),
@@ -80,7 +81,8 @@ impl OutputWriter {
         let failed: Vec<i32> = p.failed.iter().map(|f| *f as i32).collect();
         let plastic: Vec<f64> = p.internal.iter().map(|s| s.plastic_strain).collect();
         let temperature: Vec<f64> = p.internal.iter().map(|s| s.temperature).collect();
-        let displacement: Vec<Vector3<f64>> = p.position.iter().zip(&p.reference_position).map(|(x, x0)| x - x0).collect();
+        let displacement: Vec<Vector3<f64>> =
+            p.position.iter().zip(&p.reference_position).map(|(x, x0)| x - x0).collect();
         let energy: Vec<f64> = p.stored_energy.clone();
         let mut fields: Vec<(&str, Field)> = Vec::new();
         if want("velocity") {
@@ -114,7 +116,8 @@ impl OutputWriter {
         self.write(&points_file, &point_cloud(&p.position, &fields))?;
         let n = &sim.nodes;
         let node_body: Vec<i32> = n.body.iter().map(|b| *b as i32).collect();
-        let node_displacement: Vec<Vector3<f64>> = n.position.iter().zip(&n.reference_position).map(|(x, x0)| x - x0).collect();
+        let node_displacement: Vec<Vector3<f64>> =
+            n.position.iter().zip(&n.reference_position).map(|(x, x0)| x - x0).collect();
         let mut node_fields: Vec<(&str, Field)> = vec![("mass", Field::Scalar(&n.mass))];
         if want("velocity") {
             node_fields.push(("velocity", Field::Vector(&n.velocity)));
