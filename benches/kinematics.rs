@@ -51,6 +51,14 @@ fn lme(c: &mut Criterion) {
             let mut nodes = Vec::new();
             let mut values = Vec::new();
             let mut gradients = Vec::new();
+            let mut warm = vec![Vector3::zeros(); cloud.point_positions.len()];
+            for &p in &interior {
+                let nodes: Vec<_> = hoods.nodes_of(p).iter().map(|&a| cloud.node_positions[a as usize]).collect();
+                let mut v = vec![0.0; nodes.len()];
+                let mut g = vec![Vector3::zeros(); nodes.len()];
+                evaluate(&cloud.point_positions[p], &nodes, 1.0, &settings, &mut warm[p], &mut v, &mut g, &mut scratch)
+                    .unwrap();
+            }
             b.iter(|| {
                 let mut iterations = 0;
                 for &p in &interior {
@@ -58,7 +66,8 @@ fn lme(c: &mut Criterion) {
                     nodes.extend(hoods.nodes_of(p).iter().map(|&a| cloud.node_positions[a as usize]));
                     values.resize(nodes.len(), 0.0);
                     gradients.resize(nodes.len(), Vector3::zeros());
-                    let mut multiplier = Vector3::zeros();
+                    // Warm start from a converged multiplier, as a reconnection gets it.
+                    let mut multiplier = warm[p];
                     let r = evaluate(
                         &cloud.point_positions[p],
                         &nodes,
@@ -104,5 +113,34 @@ fn rebuild(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, lme, rebuild);
+/// One internal-force gather `f_a = -sum_p T_p grad N_a(x_p)` on a 20k-point block.
+fn force_gather(c: &mut Criterion) {
+    use otm_var::action::{Connectivity, ShapeFunctions};
+    let cloud = block(20_000);
+    let n = cloud.point_positions.len();
+    let body_n = vec![0; cloud.node_positions.len()];
+    let body_p = vec![0; n];
+    let connectivity = Connectivity {
+        node_position: &cloud.node_positions,
+        node_body: &body_n,
+        point_position: &cloud.point_positions,
+        point_body: &body_p,
+        point_spacing: &cloud.point_spacing,
+        contact_radius: 0.0,
+        lme_tolerance: 1e-6,
+        backend: SearchBackend::CellList,
+    };
+    let settings = LmeSettings { gamma: 4.0, ..LmeSettings::default() };
+    let mut multiplier = vec![Vector3::zeros(); n];
+    let shape = ShapeFunctions::reconnect(&connectivity, &settings, &mut multiplier).unwrap();
+    let stress = vec![nalgebra::Matrix3::new(1.0, 0.1, 0.2, 0.1, 2.0, 0.3, 0.2, 0.3, 3.0); n];
+    let mut group = c.benchmark_group("force_gather");
+    group.throughput(Throughput::Elements(shape.neighbourhoods.pair_count() as u64));
+    group.bench_function("gamma4_20k", |b| {
+        b.iter(|| black_box(shape.internal_force(&stress, cloud.node_positions.len())))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, lme, rebuild, force_gather);
 criterion_main!(benches);

@@ -61,6 +61,9 @@ pub struct ShapeFunctions {
     pub gradient: Vec<Vector3<f64>>,
     /// Newton iterations summed over the material points.
     pub newton_iterations: usize,
+    /// Wall time of the range search and of the LME evaluations (s).
+    pub search_seconds: f64,
+    pub lme_seconds: f64,
 }
 
 /// Material points per parallel task.
@@ -123,7 +126,10 @@ impl ShapeFunctions {
             support_radius: &support,
             contact_radius: c.contact_radius,
         };
+        let search_start = std::time::Instant::now();
         let neighbourhoods = Neighbourhoods::build(&query, c.backend);
+        let search_seconds = search_start.elapsed().as_secs_f64();
+        let lme_start = std::time::Instant::now();
         let pairs = neighbourhoods.pair_count();
         let mut value = vec![0.0; pairs];
         let mut gradient = vec![Vector3::zeros(); pairs];
@@ -164,50 +170,58 @@ impl ShapeFunctions {
         for r in results {
             newton_iterations += r?;
         }
-        Ok(Self { neighbourhoods, value, gradient, newton_iterations })
+        Ok(Self {
+            neighbourhoods,
+            value,
+            gradient,
+            newton_iterations,
+            search_seconds,
+            lme_seconds: lme_start.elapsed().as_secs_f64(),
+        })
     }
 
-    /// `sum_p q_p N_a(x_p)` for every node (a gather, deterministic).
-    pub fn gather_scalar(&self, per_point: &[f64], n_nodes: usize) -> Vec<f64> {
+    /// `sum_p sum_{pairs k of p} contribution(p, k)` at every node: a deterministic scatter
+    /// over fixed point chunks, each into a buffer over its node range, combined in order.
+    pub fn scatter<T>(&self, n_nodes: usize, contribution: impl Fn(usize, usize) -> T + Sync) -> Vec<T>
+    where
+        T: Copy + Send + Sync + std::ops::AddAssign + num_traits::Zero,
+    {
         let h = &self.neighbourhoods;
-        (0..n_nodes)
-            .into_par_iter()
-            .map(|a| {
-                h.pairs_of_node(a)
-                    .iter()
-                    .map(|&k| per_point[h.pair_point[k as usize] as usize] * self.value[k as usize])
-                    .sum()
+        let partial: Vec<Vec<T>> = h
+            .chunks
+            .par_iter()
+            .map(|chunk| {
+                let mut buffer = vec![T::zero(); chunk.nodes.len()];
+                for p in chunk.points.clone() {
+                    for k in h.pairs(p) {
+                        buffer[h.pair_node[k] as usize - chunk.nodes.start] += contribution(p, k);
+                    }
+                }
+                buffer
             })
-            .collect()
+            .collect();
+        let mut out = vec![T::zero(); n_nodes];
+        for (chunk, buffer) in h.chunks.iter().zip(&partial) {
+            for (o, b) in out[chunk.nodes.clone()].iter_mut().zip(buffer) {
+                *o += *b;
+            }
+        }
+        out
+    }
+
+    /// `sum_p q_p N_a(x_p)` for every node.
+    pub fn gather_scalar(&self, per_point: &[f64], n_nodes: usize) -> Vec<f64> {
+        self.scatter(n_nodes, |p, k| per_point[p] * self.value[k])
     }
 
     /// `sum_p q_p N_a(x_p)` for vectors.
     pub fn gather_vector(&self, per_point: &[Vector3<f64>], n_nodes: usize) -> Vec<Vector3<f64>> {
-        let h = &self.neighbourhoods;
-        (0..n_nodes)
-            .into_par_iter()
-            .map(|a| {
-                h.pairs_of_node(a)
-                    .iter()
-                    .map(|&k| per_point[h.pair_point[k as usize] as usize] * self.value[k as usize])
-                    .sum()
-            })
-            .collect()
+        self.scatter(n_nodes, |p, k| per_point[p] * self.value[k])
     }
 
     /// `-sum_p T_p grad N_a(x_p)`: with `T_p = V_p0 P_p F_{p,r}^T` this is `-dU/dx_a`.
     pub fn internal_force(&self, force_stress: &[Matrix3<f64>], n_nodes: usize) -> Vec<Vector3<f64>> {
-        let h = &self.neighbourhoods;
-        (0..n_nodes)
-            .into_par_iter()
-            .map(|a| {
-                let mut f = Vector3::zeros();
-                for &k in h.pairs_of_node(a) {
-                    f -= force_stress[h.pair_point[k as usize] as usize] * self.gradient[k as usize];
-                }
-                f
-            })
-            .collect()
+        self.scatter(n_nodes, |p, k| -mat_vec(&force_stress[p], &self.gradient[k]))
     }
 
     /// `sum_a v_a N_a(x_p)` at every material point.
@@ -230,11 +244,33 @@ impl ShapeFunctions {
                 for k in h.pairs(p) {
                     let xa = x[h.pair_node[k] as usize];
                     position += xa * self.value[k];
-                    gradient += xa * self.gradient[k].transpose();
+                    add_outer(&mut gradient, &xa, &self.gradient[k]);
                 }
                 (position, gradient)
             })
             .unzip()
+    }
+}
+
+/// `m v`, written out: nalgebra's generic product does not inline in the gather loops.
+#[inline(always)]
+fn mat_vec(m: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+    let c = m.as_slice(); // column-major
+    Vector3::new(
+        c[0] * v.x + c[3] * v.y + c[6] * v.z,
+        c[1] * v.x + c[4] * v.y + c[7] * v.z,
+        c[2] * v.x + c[5] * v.y + c[8] * v.z,
+    )
+}
+
+/// `m += a (x) b`, written out for the same reason.
+#[inline(always)]
+fn add_outer(m: &mut Matrix3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) {
+    let c = m.as_mut_slice();
+    for j in 0..3 {
+        c[3 * j] += a.x * b[j];
+        c[3 * j + 1] += a.y * b[j];
+        c[3 * j + 2] += a.z * b[j];
     }
 }
 

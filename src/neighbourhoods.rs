@@ -1,8 +1,12 @@
 //! Neighbourhoods of material points, METHOD.md sections 3 and 5: for each material point the
 //! nodes of its own body within its LME support radius, plus the nodes of other bodies within
-//! the contact radius (seizing contact); and, transposed, for each node the (material point,
-//! slot) pairs that use it, so that nodal sums are race-free gathers (deterministic for any
-//! thread count).
+//! the contact radius (seizing contact); and, on demand, the transpose: for each node the
+//! (material point, slot) pairs that use it.
+//!
+//! Nodal sums are deterministic scatters over fixed chunks of material points (`ScatterChunk`,
+//! independent of the thread count), each into its own buffer over the compact node range it
+//! touches, combined in chunk order: streaming through the pairs in point order is about four
+//! times faster here than gathering through the transpose.
 //!
 //! Two spatial indices answer the fixed-radius queries: a uniform cell list (default, faster on
 //! the near-uniform clouds of OTM) and an R*-tree (rstar), kept for irregular clouds and as a
@@ -159,10 +163,33 @@ pub struct Neighbourhoods {
     pub pair_node: Vec<u32>,
     /// The material point of each pair.
     pub pair_point: Vec<u32>,
-    /// Pairs of node a are listed at `node_offsets[a]..node_offsets[a + 1]` of `node_pairs`.
-    pub node_offsets: Vec<u32>,
-    /// Pair indices by node, increasing (hence by material point).
-    pub node_pairs: Vec<u32>,
+    /// Fixed chunks of material points and the node range each touches.
+    pub chunks: Vec<ScatterChunk>,
+}
+
+/// Material points per scatter chunk: fixed, so that sums do not depend on the thread count.
+pub const SCATTER_CHUNK: usize = 2048;
+
+/// Consecutive material points and the range of nodes their neighbourhoods touch.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct ScatterChunk {
+    pub points: std::ops::Range<usize>,
+    pub nodes: std::ops::Range<usize>,
+}
+
+/// The node -> pair transpose of the neighbourhoods.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct NodePairs {
+    /// Pairs of node a are `pairs[offsets[a]..offsets[a + 1]]`, increasing (hence by point).
+    pub offsets: Vec<u32>,
+    pub pairs: Vec<u32>,
+}
+
+impl NodePairs {
+    /// Pair indices that use node `a`.
+    pub fn of(&self, a: usize) -> &[u32] {
+        &self.pairs[self.offsets[a] as usize..self.offsets[a + 1] as usize]
+    }
 }
 
 /// Material points per parallel chunk: large enough to amortise, small enough to balance.
@@ -217,12 +244,20 @@ impl Neighbourhoods {
             }
             pair_node.extend(nodes);
         }
-        let (node_offsets, node_pairs) = transpose(&pair_node, query.node_position.len());
         let mut pair_point = Vec::with_capacity(pair_node.len());
         for p in 0..n_points {
             pair_point.extend(std::iter::repeat_n(p as u32, (point_offsets[p + 1] - point_offsets[p]) as usize));
         }
-        Self { point_offsets, pair_node, pair_point, node_offsets, node_pairs }
+        let chunks = (0..n_points.div_ceil(SCATTER_CHUNK))
+            .map(|c| {
+                let points = c * SCATTER_CHUNK..((c + 1) * SCATTER_CHUNK).min(n_points);
+                let pairs = &pair_node[point_offsets[points.start] as usize..point_offsets[points.end] as usize];
+                let lo = pairs.iter().copied().min().unwrap_or(0) as usize;
+                let hi = pairs.iter().copied().max().map(|m| m as usize + 1).unwrap_or(lo);
+                ScatterChunk { points, nodes: lo..hi }
+            })
+            .collect();
+        Self { point_offsets, pair_node, pair_point, chunks }
     }
 
     /// Pair indices of material point `p`.
@@ -235,9 +270,10 @@ impl Neighbourhoods {
         &self.pair_node[self.pairs(p)]
     }
 
-    /// Pair indices that use node `a`.
-    pub fn pairs_of_node(&self, a: usize) -> &[u32] {
-        &self.node_pairs[self.node_offsets[a] as usize..self.node_offsets[a + 1] as usize]
+    /// For each node, the pairs that use it (built on demand: the step itself scatters).
+    pub fn node_pairs(&self, n_nodes: usize) -> NodePairs {
+        let (offsets, pairs) = transpose(&self.pair_node, n_nodes);
+        NodePairs { offsets, pairs }
     }
 
     pub fn pair_count(&self) -> usize {

@@ -165,10 +165,11 @@ pub fn evaluate<const D: usize>(
     let y = offsets.as_slice();
     let gamma = settings.gamma;
 
-    // A warm start that is worse than a cold one is dropped.
+    // A poor warm start (the neighbourhood changed a lot) that is worse than a cold one is
+    // dropped; a good one is kept without looking further.
     let mut mu = *multiplier;
     let mut current = dual(y, gamma, &mu, values);
-    if mu != SVector::<f64, D>::zeros() {
+    if mu != SVector::<f64, D>::zeros() && current.residual.norm() > 1e-2 {
         let cold = dual(y, gamma, &SVector::<f64, D>::zeros(), trial_values);
         if cold.log_z < current.log_z {
             mu = SVector::zeros();

@@ -75,6 +75,23 @@ pub struct StepReport {
     pub reconnected: bool,
 }
 
+/// Accumulated wall time per stage of the step (s), in the order of the recipe.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    pub kinematics: f64,
+    pub constitutive: f64,
+    pub forces: f64,
+    pub neighbourhoods: f64,
+    pub shape_functions: f64,
+    pub transfer: f64,
+}
+
+impl StageTimes {
+    pub fn total(&self) -> f64 {
+        self.kinematics + self.constitutive + self.forces + self.neighbourhoods + self.shape_functions + self.transfer
+    }
+}
+
 /// Energies and momenta of the whole system at one instant.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Diagnostics {
@@ -108,6 +125,7 @@ pub struct Simulation {
     /// Work of the external forces since t = 0.
     pub external_work: f64,
     pub last: StepReport,
+    pub timings: StageTimes,
 }
 
 /// A body-level error while setting up: the case error it maps to.
@@ -206,6 +224,7 @@ impl Simulation {
             time: 0.0,
             external_work: 0.0,
             last: StepReport::default(),
+            timings: StageTimes::default(),
         };
         sim.shape = sim.build_shape_functions()?;
         sim.nodes.mass = sim.shape.gather_scalar(&sim.points.mass, n_nodes);
@@ -343,6 +362,7 @@ impl Simulation {
     /// constitutive updates (trial) -> forces at x_{k+1} -> momentum p_{k+1} -> commit ->
     /// reconnect (neighbourhoods, shape functions, mass and momentum transfer) when due.
     pub fn advance(&mut self) -> Result<StepReport, SolverError> {
+        let clock = std::time::Instant::now();
         let (h, limiting_point) = self.step_size()?;
         let quadrature = self.settings.quadrature;
         debug_assert!(quadrature.is_explicit(), "implicit quadratures take the Newton path");
@@ -360,7 +380,9 @@ impl Simulation {
         let (point_position, step_gradient) = self.shape.map_points(&next_position);
         let deformation: Vec<Matrix3<f64>> =
             step_gradient.par_iter().zip(&self.points.deformation_at_reconnection).map(|(g, fr)| g * fr).collect();
+        let t_kinematics = clock.elapsed().as_secs_f64();
         let updates = self.constitutive_updates(&deformation, h)?;
+        let t_constitutive = clock.elapsed().as_secs_f64();
 
         // p_{k+1} = D2 L_k: m v_{k+1} = m (x_{k+1} - x_k) / h + h w_1 f(x_{k+1}).
         let first_piola: Vec<Matrix3<f64>> = updates.iter().map(|u| u.first_piola).collect();
@@ -371,18 +393,15 @@ impl Simulation {
         let mut velocity: Vec<Vector3<f64>> =
             (0..n).map(|a| velocity_mid[a] + force[a] * (h * w1 * inv_mass[a])).collect();
         self.constraints.apply(&mut velocity);
+        let t_forces = clock.elapsed().as_secs_f64();
         self.external_work += deterministic_sum(n, |a| {
             (self.nodes.external_force[a] + external[a]).dot(&(next_position[a] - self.nodes.position[a])) * 0.5
         });
 
         // Commit.
         if let Some(a) = next_position.iter().position(|x| !x.iter().all(|c| c.is_finite())) {
-            let p = self
-                .shape
-                .neighbourhoods
-                .node_pairs
-                .get(self.shape.neighbourhoods.node_offsets[a] as usize)
-                .map(|&k| self.shape.neighbourhoods.pair_point[k as usize] as usize);
+            let h = &self.shape.neighbourhoods;
+            let p = h.pair_node.iter().position(|&b| b as usize == a).map(|k| h.pair_point[k] as usize);
             return Err(self.error(p, format!("node {a} has a non-finite position")));
         }
         self.nodes.position = next_position;
@@ -414,14 +433,25 @@ impl Simulation {
 
         let reconnect = self.settings.reconnect_every > 0 && self.step % self.settings.reconnect_every == 0;
         let (mut lme_iterations, mut projection_iterations) = (0, 0);
+        let t_commit = clock.elapsed().as_secs_f64();
+        self.timings.kinematics += t_kinematics + (t_commit - t_forces);
+        self.timings.constitutive += t_constitutive - t_kinematics;
+        self.timings.forces += t_forces - t_constitutive;
         if reconnect {
             let before = self.diagnostics();
             self.shape = self.build_shape_functions()?;
             lme_iterations = self.shape.newton_iterations;
             self.points.deformation_at_reconnection.clone_from(&self.points.deformation);
             self.nodes.mass = self.shape.gather_scalar(&self.points.mass, n);
+            let t_shape = clock.elapsed().as_secs_f64();
             projection_iterations = self.transfer_velocities((before.momentum, before.angular_momentum));
+            let t_transfer = clock.elapsed().as_secs_f64();
             self.update_forces_after_reconnection();
+            self.timings.neighbourhoods += self.shape.search_seconds;
+            self.timings.shape_functions += self.shape.lme_seconds;
+            self.timings.transfer +=
+                (t_shape - t_commit - self.shape.search_seconds - self.shape.lme_seconds) + (t_transfer - t_shape);
+            self.timings.forces += clock.elapsed().as_secs_f64() - t_transfer;
         }
         self.last = StepReport {
             dt: h,
@@ -489,6 +519,48 @@ impl Simulation {
                 nodes.position[a].cross(&(nodes.velocity[a] * nodes.mass[a]))
             }),
         }
+    }
+
+    /// Bytes held by the persistent arrays and the shape functions (capacity, not length).
+    pub fn memory_bytes(&self) -> usize {
+        use std::mem::size_of;
+        let v3 = size_of::<Vector3<f64>>();
+        let m3 = size_of::<Matrix3<f64>>();
+        let n = &self.nodes;
+        let p = &self.points;
+        let h = &self.shape.neighbourhoods;
+        let nodes = (n.position.capacity()
+            + n.reference_position.capacity()
+            + n.velocity.capacity()
+            + n.force.capacity()
+            + n.external_force.capacity())
+            * v3
+            + (n.mass.capacity()) * 8
+            + n.body.capacity() * 4;
+        let points =
+            (p.position.capacity() + p.reference_position.capacity() + p.velocity.capacity() + p.multiplier.capacity())
+                * v3
+                + (p.deformation.capacity()
+                    + p.deformation_at_reconnection.capacity()
+                    + p.cauchy_stress.capacity()
+                    + p.first_piola_stress.capacity())
+                    * m3
+                + p.internal.capacity() * size_of::<variational::InternalState>()
+                + (p.mass.capacity()
+                    + p.reference_volume.capacity()
+                    + p.volume.capacity()
+                    + p.stored_energy.capacity()
+                    + p.dissipated_energy.capacity()
+                    + p.wave_speed.capacity()
+                    + p.spacing.capacity())
+                    * 8
+                + p.material.capacity() * 2
+                + p.body.capacity() * 4
+                + p.failed.capacity();
+        let shape = self.shape.value.capacity() * 8
+            + self.shape.gradient.capacity() * v3
+            + (h.point_offsets.capacity() + h.pair_node.capacity() + h.pair_point.capacity()) * 4;
+        nodes + points + shape
     }
 
     /// Per body: mass, centre of mass and mass-averaged velocity of its material points, and its

@@ -56,8 +56,9 @@ fn both_backends_equal_brute_force() {
                 assert_eq!(&found, expected_nodes, "{backend:?} trial {trial} point {p}");
             }
             // Transpose: node a's pairs are exactly the pairs naming a, in increasing order.
+            let transpose = h.node_pairs(n_nodes);
             for a in 0..n_nodes {
-                let pairs = h.pairs_of_node(a);
+                let pairs = transpose.of(a);
                 assert!(pairs.windows(2).all(|w| w[0] < w[1]));
                 assert!(pairs.iter().all(|&k| h.pair_node[k as usize] == a as u32));
                 assert_eq!(pairs.len(), h.pair_node.iter().filter(|&&b| b == a as u32).count());

@@ -1,0 +1,84 @@
+//! The explicit OTM step on an elastic 3-D block with reconnection every step: microseconds
+//! per material-point-step, the share of each stage, and memory per material point.
+//! Run: `RAYON_NUM_THREADS=1 cargo bench --bench step -- --noplot` (and 2 for the speed-up).
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use otm_var::case::LoadedCase;
+use otm_var::simulation::{Simulation, StageTimes};
+use std::path::PathBuf;
+
+fn block_case(side_cells: usize, gamma: f64) -> LoadedCase {
+    let side = side_cells as f64 * 1e-3;
+    let text = format!(
+        r#"
+[run]
+name = "bench-block"
+end_time = 1.0
+output_interval = 1.0
+[solver]
+cfl = 0.3
+gamma = {gamma}
+reconnect_every = 1
+[[materials]]
+name = "steel"
+model = "hencky"
+density = 7800.0
+youngs_modulus = 200e9
+poisson_ratio = 0.3
+[[bodies]]
+name = "block"
+material = "steel"
+geometry = {{ kind = "box", min = [0.0, 0.0, 0.0], max = [{side}, {side}, {side}] }}
+spacing = 1e-3
+velocity = [5.0, 0.0, 0.0]
+angular_velocity = [0.0, 0.0, 500.0]
+"#
+    );
+    LoadedCase::from_text(text, PathBuf::from("bench.toml"), PathBuf::from("."), None, &[]).unwrap()
+}
+
+fn step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("explicit_step");
+    group.sample_size(10);
+    for (side, label) in [(27usize, "20k"), (37, "50k")] {
+        for gamma in [4.0, 1.8] {
+            let mut sim = Simulation::new(&block_case(side, gamma)).unwrap();
+            let points = sim.points.len();
+            group.throughput(Throughput::Elements(points as u64));
+            let before = sim.timings;
+            let steps_before = sim.step;
+            group.bench_function(BenchmarkId::new(format!("{label}_points"), gamma), |b| {
+                b.iter(|| sim.advance().unwrap())
+            });
+            let steps = (sim.step - steps_before) as f64;
+            let t = StageTimes {
+                kinematics: sim.timings.kinematics - before.kinematics,
+                constitutive: sim.timings.constitutive - before.constitutive,
+                forces: sim.timings.forces - before.forces,
+                neighbourhoods: sim.timings.neighbourhoods - before.neighbourhoods,
+                shape_functions: sim.timings.shape_functions - before.shape_functions,
+                transfer: sim.timings.transfer - before.transfer,
+            };
+            let per = |x: f64| 1e6 * x / (steps * points as f64);
+            let pairs = sim.shape.neighbourhoods.pair_count() as f64 / points as f64;
+            eprintln!(
+                "{points} points, gamma {gamma}, {pairs:.1} nodes per point, {} threads: {:.3} us per material-point-step \
+                 (kinematics {:.3}, constitutive {:.3}, forces {:.3}, neighbourhoods {:.3}, shape functions {:.3}, transfer {:.3}); \
+                 memory {:.0} bytes per material point",
+                rayon::current_num_threads(),
+                per(t.total()),
+                per(t.kinematics),
+                per(t.constitutive),
+                per(t.forces),
+                per(t.neighbourhoods),
+                per(t.shape_functions),
+                per(t.transfer),
+                sim.memory_bytes() as f64 / points as f64
+            );
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, step);
+criterion_main!(benches);
