@@ -22,7 +22,7 @@ fn lme(c: &mut Criterion) {
     let cloud = block(8000);
     let mut group = c.benchmark_group("lme_per_point");
     for gamma in [1.8, 4.0] {
-        let support = vec![neighbourhood_radius(1.0, gamma, 1e-6); cloud.point_positions.len()];
+        let support = vec![Vector3::repeat(neighbourhood_radius(1.0, gamma, 1e-6)); cloud.point_positions.len()];
         let body_n = vec![0; cloud.node_positions.len()];
         let body_p = vec![0; cloud.point_positions.len()];
         let q = NeighbourQuery {
@@ -30,7 +30,7 @@ fn lme(c: &mut Criterion) {
             node_body: &body_n,
             point_position: &cloud.point_positions,
             point_body: &body_p,
-            support_radius: &support,
+            support: &support,
             contact_radius: 0.0,
         };
         let hoods = Neighbourhoods::build(&q, SearchBackend::CellList);
@@ -56,8 +56,17 @@ fn lme(c: &mut Criterion) {
                 let nodes: Vec<_> = hoods.nodes_of(p).iter().map(|&a| cloud.node_positions[a as usize]).collect();
                 let mut v = vec![0.0; nodes.len()];
                 let mut g = vec![Vector3::zeros(); nodes.len()];
-                evaluate(&cloud.point_positions[p], &nodes, 1.0, &settings, &mut warm[p], &mut v, &mut g, &mut scratch)
-                    .unwrap();
+                evaluate(
+                    &cloud.point_positions[p],
+                    &nodes,
+                    &Vector3::repeat(1.0),
+                    &settings,
+                    &mut warm[p],
+                    &mut v,
+                    &mut g,
+                    &mut scratch,
+                )
+                .unwrap();
             }
             b.iter(|| {
                 let mut iterations = 0;
@@ -71,7 +80,7 @@ fn lme(c: &mut Criterion) {
                     let r = evaluate(
                         &cloud.point_positions[p],
                         &nodes,
-                        1.0,
+                        &Vector3::repeat(1.0),
                         &settings,
                         &mut multiplier,
                         &mut values,
@@ -91,7 +100,7 @@ fn lme(c: &mut Criterion) {
 fn rebuild(c: &mut Criterion) {
     let cloud = block(50_000);
     let n = cloud.point_positions.len();
-    let support = vec![neighbourhood_radius(1.0, 1.8, 1e-6); n];
+    let support = vec![Vector3::repeat(neighbourhood_radius(1.0, 1.8, 1e-6)); n];
     let body_n = vec![0; cloud.node_positions.len()];
     let body_p = vec![0; n];
     let q = NeighbourQuery {
@@ -99,7 +108,7 @@ fn rebuild(c: &mut Criterion) {
         node_body: &body_n,
         point_position: &cloud.point_positions,
         point_body: &body_p,
-        support_radius: &support,
+        support: &support,
         contact_radius: 0.0,
     };
     let mut group = c.benchmark_group("neighbourhood_rebuild");

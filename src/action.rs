@@ -12,7 +12,7 @@
 //! not depend on the thread count.
 
 use crate::neighbourhoods::{NeighbourQuery, Neighbourhoods, SearchBackend};
-use crate::shape_functions::{evaluate, neighbourhood_radius, LmeError, LmeScratch, LmeSettings};
+use crate::shape_functions::{evaluate, scaled_neighbourhood_radius, LmeError, LmeScratch, LmeSettings};
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
@@ -102,7 +102,7 @@ pub struct Connectivity<'a> {
     pub node_body: &'a [u32],
     pub point_position: &'a [Vector3<f64>],
     pub point_body: &'a [u32],
-    pub point_spacing: &'a [f64],
+    pub point_spacing: &'a [Vector3<f64>],
     pub contact_radius: f64,
     pub lme_tolerance: f64,
     pub backend: SearchBackend,
@@ -116,14 +116,14 @@ impl ShapeFunctions {
         settings: &LmeSettings,
         multiplier: &mut [Vector3<f64>],
     ) -> Result<Self, ShapeFunctionFailure> {
-        let support: Vec<f64> =
-            c.point_spacing.par_iter().map(|h| neighbourhood_radius(*h, settings.gamma, c.lme_tolerance)).collect();
+        let radius = scaled_neighbourhood_radius(settings.gamma, c.lme_tolerance);
+        let support: Vec<Vector3<f64>> = c.point_spacing.par_iter().map(|h| h * radius).collect();
         let query = NeighbourQuery {
             node_position: c.node_position,
             node_body: c.node_body,
             point_position: c.point_position,
             point_body: c.point_body,
-            support_radius: &support,
+            support: &support,
             contact_radius: c.contact_radius,
         };
         let search_start = std::time::Instant::now();
@@ -153,7 +153,7 @@ impl ShapeFunctions {
                     let report = evaluate(
                         &c.point_position[p],
                         &nodes,
-                        c.point_spacing[p],
+                        &c.point_spacing[p],
                         settings,
                         &mut multipliers[local],
                         &mut values[range.clone()],

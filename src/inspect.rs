@@ -4,7 +4,7 @@
 use crate::case::LoadedCase;
 use crate::discretisation::Discretisation;
 use crate::neighbourhoods::{NeighbourQuery, Neighbourhoods};
-use crate::shape_functions::{self, neighbourhood_radius, LmeSettings};
+use crate::shape_functions::{self, neighbourhood_radius, scaled_neighbourhood_radius, LmeSettings};
 use anyhow::{bail, Context, Result};
 use nalgebra::SVector;
 use std::fmt::Write as _;
@@ -124,14 +124,14 @@ fn table<const D: usize>(
 /// Per-body summary of a case's discretisation (and neighbourhood statistics).
 pub fn discretisation_summary(loaded: &LoadedCase, d: &Discretisation) -> String {
     let solver = &loaded.case.solver;
-    let support: Vec<f64> =
-        d.point_spacing.iter().map(|h| neighbourhood_radius(*h, solver.gamma, solver.lme_tolerance)).collect();
+    let radius = scaled_neighbourhood_radius(solver.gamma, solver.lme_tolerance);
+    let support: Vec<nalgebra::Vector3<f64>> = d.point_spacing.iter().map(|h| h * radius).collect();
     let query = NeighbourQuery {
         node_position: &d.node_position,
         node_body: &d.node_body,
         point_position: &d.point_position,
         point_body: &d.point_body,
-        support_radius: &support,
+        support: &support,
         contact_radius: loaded.case.contact.radius,
     };
     let hoods = Neighbourhoods::build(&query, solver.search);
@@ -158,8 +158,8 @@ pub fn discretisation_summary(loaded: &LoadedCase, d: &Discretisation) -> String
             b.points.len(),
             volume,
             mass,
-            h.iter().copied().fold(f64::INFINITY, f64::min),
-            h.iter().copied().fold(0.0, f64::max),
+            h.iter().map(|v| v.min()).fold(f64::INFINITY, f64::min),
+            h.iter().map(|v| v.max()).fold(0.0, f64::max),
             counts.iter().min().unwrap_or(&0),
             counts.iter().sum::<usize>() as f64 / counts.len().max(1) as f64,
             counts.iter().max().unwrap_or(&0),
@@ -183,7 +183,7 @@ pub fn write_discretisation_vtk(d: &Discretisation, dir: &Path) -> Result<Vec<st
             &[
                 ("volume", Field::Scalar(&d.point_volume[p.clone()])),
                 ("mass", Field::Scalar(&d.point_mass[p.clone()])),
-                ("spacing", Field::Scalar(&d.point_spacing[p])),
+                ("spacing", Field::Vector(&d.point_spacing[p])),
             ],
         );
         let path = dir.join(format!("{}-points.vtu", b.name));

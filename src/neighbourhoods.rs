@@ -146,8 +146,9 @@ pub struct NeighbourQuery<'a> {
     pub node_body: &'a [u32],
     pub point_position: &'a [Vector3<f64>],
     pub point_body: &'a [u32],
-    /// LME support radius of each material point (own-body nodes).
-    pub support_radius: &'a [f64],
+    /// Semi-axes of each material point's support ellipsoid (own-body nodes): a node at
+    /// offset `d` is a neighbour when `sum_i (d_i / s_i)^2 <= 1`.
+    pub support: &'a [Vector3<f64>],
     /// Nodes of other bodies join within this radius (0 = no contact).
     pub contact_radius: f64,
 }
@@ -198,7 +199,8 @@ const CHUNK: usize = 256;
 impl Neighbourhoods {
     /// Build from scratch with the chosen backend (in parallel over material points).
     pub fn build(query: &NeighbourQuery, backend: SearchBackend) -> Self {
-        let typical = median(query.support_radius).max(query.contact_radius);
+        let radii: Vec<f64> = query.support.iter().map(|s| s.max()).collect();
+        let typical = median(&radii).max(query.contact_radius);
         match backend {
             // Cells of half the typical radius: rows of 5 cells scan 40% fewer candidates than
             // cells of the full radius, and a row is one contiguous run of the sorted nodes.
@@ -220,14 +222,22 @@ impl Neighbourhoods {
                 for p in range {
                     let own = query.point_body[p];
                     let x = &query.point_position[p];
-                    let support = query.support_radius[p];
-                    let (s2, c2) = (support * support, query.contact_radius * query.contact_radius);
+                    let semi_axes = query.support[p];
+                    let inverse_axes = semi_axes.map(|s| 1.0 / s);
+                    let isotropic = semi_axes.x == semi_axes.y && semi_axes.y == semi_axes.z;
+                    let (s2, c2) = (semi_axes.x * semi_axes.x, query.contact_radius * query.contact_radius);
                     candidates.clear();
-                    index.within(x, support.max(query.contact_radius), &mut candidates);
+                    index.within(x, semi_axes.max().max(query.contact_radius), &mut candidates);
                     let before = nodes.len();
                     nodes.extend(candidates.iter().filter_map(|&(a, d2)| {
-                        let limit = if query.node_body[a as usize] == own { s2 } else { c2 };
-                        (d2 <= limit).then_some(a)
+                        let keep = if query.node_body[a as usize] != own {
+                            d2 <= c2
+                        } else if isotropic {
+                            d2 <= s2
+                        } else {
+                            (query.node_position[a as usize] - x).component_mul(&inverse_axes).norm_squared() <= 1.0
+                        };
+                        keep.then_some(a)
                     }));
                     counts.push((nodes.len() - before) as u32);
                 }

@@ -6,7 +6,10 @@
 //! `J = sum_a N_a (x - x_a)(x - x_a)^T - r r^T`, `r = sum_a N_a (x - x_a)`.
 //!
 //! We work in coordinates scaled by the local nodal spacing `h`: `y_a = (x - x_a)/h`,
-//! `beta h^2 = gamma`, `mu = lambda h`. The dual `log Z` is convex in `mu`; it is minimised by
+//! `beta h^2 = gamma`, `mu = lambda h`. The spacing may differ along each axis (graded plates
+//! have thin, wide cells): `y_a = H^{-1} (x - x_a)`, `H = diag(h_1, ..., h_D)`, which is LME
+//! with the metric `beta = gamma H^{-2}` **(ours)**; it reduces to the isotropic functions
+//! when the `h_i` are equal. The dual `log Z` is convex in `mu`; it is minimised by
 //! Newton with an Armijo backtracking line search that also *extends* steps when the function
 //! behaves linearly (the exponential tail met at and near a face of the nodes' convex hull,
 //! where `lambda*` runs off to infinity and plain Newton gains only a constant per iteration),
@@ -37,7 +40,13 @@ impl Default for LmeSettings {
 /// Support radius of the LME functions: beyond it `exp(-gamma (r/h)^2) < tol0`,
 /// `r_c = h sqrt(-ln(tol0) / gamma)`.
 pub fn support_radius(spacing: f64, gamma: f64, cutoff_tolerance: f64) -> f64 {
-    spacing * (-cutoff_tolerance.ln() / gamma).sqrt()
+    spacing * scaled_support_radius(gamma, cutoff_tolerance)
+}
+
+/// The neighbourhood radius in units of the nodal spacing:
+/// `max(sqrt(-ln(tol0) / gamma), MIN_SUPPORT_SPACINGS)`.
+pub fn scaled_support_radius(gamma: f64, cutoff_tolerance: f64) -> f64 {
+    (-cutoff_tolerance.ln() / gamma).sqrt()
 }
 
 /// Neighbourhoods never shrink below this many nodal spacings, whatever gamma: at large gamma
@@ -48,7 +57,13 @@ pub const MIN_SUPPORT_SPACINGS: f64 = 2.0;
 /// Radius of a material point's own-body neighbourhood:
 /// `max(support_radius(h, gamma, tol0), MIN_SUPPORT_SPACINGS h)`.
 pub fn neighbourhood_radius(spacing: f64, gamma: f64, cutoff_tolerance: f64) -> f64 {
-    support_radius(spacing, gamma, cutoff_tolerance).max(MIN_SUPPORT_SPACINGS * spacing)
+    spacing * scaled_neighbourhood_radius(gamma, cutoff_tolerance)
+}
+
+/// [`neighbourhood_radius`] in units of the spacing (the same along every axis of an
+/// anisotropic spacing).
+pub fn scaled_neighbourhood_radius(gamma: f64, cutoff_tolerance: f64) -> f64 {
+    scaled_support_radius(gamma, cutoff_tolerance).max(MIN_SUPPORT_SPACINGS)
 }
 
 /// Why an LME evaluation failed.
@@ -135,7 +150,8 @@ pub struct LmeScratch<const D: usize> {
     extended: Vec<f64>,
 }
 
-/// LME values and gradients at `x` from the neighbour nodes `nodes`, with local spacing `h`.
+/// LME values and gradients at `x` from the neighbour nodes `nodes`, with local spacing `h`
+/// along each axis.
 ///
 /// `multiplier` is the scaled Lagrange multiplier `lambda h`, used as a warm start and
 /// overwritten with the converged value. `values` and `gradients` must have `nodes.len()`
@@ -144,7 +160,7 @@ pub struct LmeScratch<const D: usize> {
 pub fn evaluate<const D: usize>(
     x: &SVector<f64, D>,
     nodes: &[SVector<f64, D>],
-    spacing: f64,
+    spacing: &SVector<f64, D>,
     settings: &LmeSettings,
     multiplier: &mut SVector<f64, D>,
     values: &mut [f64],
@@ -156,10 +172,10 @@ pub fn evaluate<const D: usize>(
     if nodes.is_empty() {
         return Err(LmeError::NoNodes);
     }
-    let inv_h = 1.0 / spacing;
+    let inv_h = spacing.map(|h| 1.0 / h);
     let LmeScratch { offsets, trial: trial_values, extended: extended_values } = scratch;
     offsets.clear();
-    offsets.extend(nodes.iter().map(|xa| (x - xa) * inv_h));
+    offsets.extend(nodes.iter().map(|xa| (x - xa).component_mul(&inv_h)));
     trial_values.resize(nodes.len(), 0.0);
     extended_values.resize(nodes.len(), 0.0);
     let y = offsets.as_slice();
@@ -234,11 +250,11 @@ pub fn evaluate<const D: usize>(
     }
     *multiplier = mu;
 
-    // grad N_a = -N_a J^{-1}(x - x_a), in scaled variables -N_a Js^{-1} (y_a - r) / h: the
+    // grad N_a = -N_a J^{-1}(x - x_a), in scaled variables -N_a H^{-1} Js^{-1} (y_a - r): the
     // `- r` (zero at exact convergence) keeps sum grad N_a = 0 and sum x_a (x) grad N_a = I
     // exact for the converged values whatever the residual left.
     let r = current.residual;
-    let j_inv = regularised_inverse(&dual_hessian(y, values, &r)) * inv_h;
+    let j_inv = SMatrix::<f64, D, D>::from_diagonal(&inv_h) * regularised_inverse(&dual_hessian(y, values, &r));
     for ((g, ya), &n) in gradients.iter_mut().zip(y).zip(values.iter()) {
         *g = j_inv * (ya - r) * (-n);
     }
@@ -255,13 +271,14 @@ pub fn evaluate_cold<const D: usize>(
     spacing: f64,
     settings: &LmeSettings,
 ) -> Result<Evaluation<D>, LmeError> {
+    let spacing = SVector::<f64, D>::repeat(spacing);
     let mut values = vec![0.0; nodes.len()];
     let mut gradients = vec![SVector::zeros(); nodes.len()];
     let mut multiplier = SVector::zeros();
     let report = evaluate(
         x,
         nodes,
-        spacing,
+        &spacing,
         settings,
         &mut multiplier,
         &mut values,

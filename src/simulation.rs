@@ -18,6 +18,10 @@ use variational::{Material, Update};
 /// conservation independent of it.
 pub const PROJECTION_TOLERANCE: f64 = 1e-6;
 pub const PROJECTION_MAX_ITERATIONS: usize = 100;
+/// Relative kinetic-energy allowance of a reconnection's velocity transfer: the reshuffled
+/// nodal masses move the kinetic energy of an exactly transferred rigid motion by about this
+/// much, which must not throw the exact transfer away.
+pub const TRANSFER_ENERGY_SLACK: f64 = 1e-6;
 
 /// Solver settings resolved from the case.
 #[derive(Clone, Debug)]
@@ -126,6 +130,8 @@ pub struct Simulation {
     pub external_work: f64,
     pub last: StepReport,
     pub timings: StageTimes,
+    /// Weight of the projection in the last velocity transfer (1 = pure projection).
+    pub last_transfer_blend: f64,
 }
 
 /// A body-level error while setting up: the case error it maps to.
@@ -225,6 +231,7 @@ impl Simulation {
             external_work: 0.0,
             last: StepReport::default(),
             timings: StageTimes::default(),
+            last_transfer_blend: 1.0,
         };
         sim.shape = sim.build_shape_functions()?;
         sim.nodes.mass = sim.shape.gather_scalar(&sim.points.mass, n_nodes);
@@ -246,7 +253,8 @@ impl Simulation {
             deterministic_sum(mass.len(), |p| velocity[p] * mass[p]),
             deterministic_sum(mass.len(), |p| position[p].cross(&(velocity[p] * mass[p]))),
         );
-        sim.transfer_velocities(momenta);
+        let kinetic = deterministic_sum(mass.len(), |p| 0.5 * mass[p] * velocity[p].norm_squared());
+        sim.transfer_velocities(momenta, kinetic);
         if sim.settings.velocity_transfer != VelocityTransfer::Flip {
             sim.points.velocity = sim.shape.interpolate(&sim.nodes.velocity);
         }
@@ -288,13 +296,14 @@ impl Simulation {
         })
     }
 
-    /// Stable step `cfl * min_p l_p / c_p` with `l_p = h_p det(F_p)^(1/3)`, and its limiting point.
+    /// Stable step `cfl * min_p l_p / c_p` with `l_p = min_i h_{p,i} det(F_p)^(1/3)` (the
+    /// smallest spacing of the point), and its limiting point.
     pub fn stable_step(&self) -> (f64, usize) {
         let p = &self.points;
         let (ratio, limiting) = (0..p.len())
             .into_par_iter()
             .filter(|&i| !p.failed[i])
-            .map(|i| (p.spacing[i] * p.deformation[i].determinant().max(0.0).cbrt() / p.wave_speed[i], i))
+            .map(|i| (p.spacing[i].min() * p.deformation[i].determinant().max(0.0).cbrt() / p.wave_speed[i], i))
             .reduce(|| (f64::INFINITY, usize::MAX), |a, b| if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) { b } else { a });
         (self.settings.cfl * ratio, limiting)
     }
@@ -444,7 +453,8 @@ impl Simulation {
             self.points.deformation_at_reconnection.clone_from(&self.points.deformation);
             self.nodes.mass = self.shape.gather_scalar(&self.points.mass, n);
             let t_shape = clock.elapsed().as_secs_f64();
-            projection_iterations = self.transfer_velocities((before.momentum, before.angular_momentum));
+            projection_iterations =
+                self.transfer_velocities((before.momentum, before.angular_momentum), before.kinetic_energy);
             let t_transfer = clock.elapsed().as_secs_f64();
             self.update_forces_after_reconnection();
             self.timings.neighbourhoods += self.shape.search_seconds;
@@ -466,22 +476,22 @@ impl Simulation {
     }
 
     /// Nodal velocities on the new shape functions from the material points' velocities;
-    /// returns the projection's iterations (0 for the averaging transfers).
-    /// The projection keeps the nodal `momenta` = (linear, angular) of before the reconnection.
-    fn transfer_velocities(&mut self, momenta: (Vector3<f64>, Vector3<f64>)) -> usize {
+    /// returns the projection's iterations (0 for the averaging transfers). The projection
+    /// keeps the nodal `momenta` = (linear, angular) of before the reconnection and never
+    /// raises the nodal kinetic energy above `kinetic_energy` (that of before).
+    fn transfer_velocities(&mut self, momenta: (Vector3<f64>, Vector3<f64>), kinetic_energy: f64) -> usize {
         let n = self.nodes.len();
+        // v_a = sum_p m_p v_p N_a / m_a: linear momentum exactly (partition of unity), angular
+        // momentum exactly (linear reproduction), and by Jensen's inequality no more kinetic
+        // energy than the material points carry.
+        let momentum: Vec<Vector3<f64>> =
+            self.points.mass.iter().zip(&self.points.velocity).map(|(m, v)| v * *m).collect();
+        let nodal = self.shape.gather_vector(&momentum, n);
+        let average: Vec<Vector3<f64>> =
+            nodal.iter().zip(&self.nodes.mass).map(|(p, m)| if *m > 0.0 { p / *m } else { Vector3::zeros() }).collect();
         let iterations = match self.settings.velocity_transfer {
             VelocityTransfer::Pic | VelocityTransfer::Flip => {
-                // v_a = sum_p m_p v_p N_a / m_a: linear momentum exactly (partition of unity),
-                // angular momentum exactly (linear reproduction).
-                let momentum: Vec<Vector3<f64>> =
-                    self.points.mass.iter().zip(&self.points.velocity).map(|(m, v)| v * *m).collect();
-                let nodal = self.shape.gather_vector(&momentum, n);
-                self.nodes.velocity = nodal
-                    .iter()
-                    .zip(&self.nodes.mass)
-                    .map(|(p, m)| if *m > 0.0 { p / *m } else { Vector3::zeros() })
-                    .collect();
+                self.nodes.velocity = average;
                 0
             }
             VelocityTransfer::Projection => {
@@ -496,7 +506,23 @@ impl Simulation {
                     PROJECTION_TOLERANCE,
                     PROJECTION_MAX_ITERATIONS,
                 );
-                self.nodes.velocity = v;
+                // The projection is exact for rigid and linear fields but, unlike the average,
+                // can overshoot near velocity jumps (bodies meeting): blend back towards the
+                // average as far as needed to keep K <= K_before, so that the transfer never
+                // feeds energy into the motion.
+                let mass = &self.nodes.mass;
+                let k_average = deterministic_sum(n, |a| 0.5 * mass[a] * average[a].norm_squared());
+                let b = deterministic_sum(n, |a| mass[a] * average[a].dot(&(v[a] - average[a])));
+                let c = deterministic_sum(n, |a| 0.5 * mass[a] * (v[a] - average[a]).norm_squared());
+                let allowed = kinetic_energy * (1.0 + TRANSFER_ENERGY_SLACK);
+                let theta = if k_average + b + c <= allowed || c <= 0.0 {
+                    1.0
+                } else {
+                    let disc = (b * b - 4.0 * c * (k_average - allowed)).max(0.0);
+                    ((-b + disc.sqrt()) / (2.0 * c)).clamp(0.0, 1.0)
+                };
+                self.last_transfer_blend = theta;
+                self.nodes.velocity = (0..n).map(|a| average[a] + (v[a] - average[a]) * theta).collect();
                 it
             }
         };
@@ -551,8 +577,7 @@ impl Simulation {
                     + p.volume.capacity()
                     + p.stored_energy.capacity()
                     + p.dissipated_energy.capacity()
-                    + p.wave_speed.capacity()
-                    + p.spacing.capacity())
+                    + p.wave_speed.capacity())
                     * 8
                 + p.material.capacity() * 2
                 + p.body.capacity() * 4

@@ -56,8 +56,8 @@ pub struct MaterialPoints {
     /// Work dissipated since t = 0, per unit reference volume.
     pub dissipated_energy: Vec<f64>,
     pub wave_speed: Vec<f64>,
-    /// Reference nodal spacing `h_p` (sets `beta = gamma / h_p^2`).
-    pub spacing: Vec<f64>,
+    /// Reference nodal spacing `h_p` along x, y, z (sets `beta = gamma H_p^{-2}`).
+    pub spacing: Vec<Vector3<f64>>,
     /// LME multiplier (scaled), kept as the warm start of the next reconnection.
     pub multiplier: Vec<Vector3<f64>>,
     pub material: Vec<u16>,

@@ -53,8 +53,10 @@ fn graded_plate_volume_is_exact_and_spacing_grows() {
             assert!(((v - exact) / exact).abs() < 1e-12, "quarter {quarter} {cells:?}: {v} vs {exact}");
             // Fine near the centre, coarser outwards.
             let near = c.point_positions.iter().zip(&c.point_spacing).filter(|(p, _)| p.x.abs().max(p.y.abs()) < 5e-3);
-            assert!(near.map(|(_, h)| *h).fold(0.0, f64::max) < 0.41e-3 * 3f64.sqrt());
-            assert!(c.point_spacing.iter().copied().fold(0.0, f64::max) > 2e-3);
+            assert!(near.map(|(_, h)| h.max()).fold(0.0, f64::max) < 0.41e-3);
+            assert!(c.point_spacing.iter().map(|h| h.max()).fold(0.0, f64::max) > 2e-3);
+            // Thin coarse cells: in-plane spacing large, through-thickness spacing small.
+            assert!(c.point_spacing.iter().all(|h| h.z < 0.43e-3));
         }
     }
 }

@@ -11,11 +11,11 @@ fn brute_force(q: &NeighbourQuery) -> Vec<Vec<u32>> {
         .map(|p| {
             (0..q.node_position.len() as u32)
                 .filter(|&a| {
-                    let d = (q.node_position[a as usize] - q.point_position[p]).norm();
+                    let offset = q.node_position[a as usize] - q.point_position[p];
                     if q.node_body[a as usize] == q.point_body[p] {
-                        d <= q.support_radius[p]
+                        offset.component_div(&q.support[p]).norm() <= 1.0
                     } else {
-                        d <= q.contact_radius
+                        offset.norm() <= q.contact_radius
                     }
                 })
                 .collect()
@@ -37,14 +37,20 @@ fn both_backends_equal_brute_force() {
             (0..n_points).map(|_| Vector3::from_fn(|_, _| rng.random_range(-0.05..1.05))).collect();
         let point_body: Vec<u32> = point_position.iter().map(|x| (x.x > 0.5) as u32).collect();
         // Graded radii, as a graded plate gives.
-        let support_radius: Vec<f64> =
-            point_position.iter().map(|x| 0.05 + 0.1 * x.y * (trial as f64 + 1.0) / 4.0).collect();
+        // Graded radii, as a graded plate gives; anisotropic (thin in z) in odd trials.
+        let support: Vec<Vector3<f64>> = point_position
+            .iter()
+            .map(|x| {
+                let r = 0.05 + 0.1 * x.y * (trial as f64 + 1.0) / 4.0;
+                Vector3::new(r, r, if trial % 2 == 1 { 0.3 * r } else { r })
+            })
+            .collect();
         let q = NeighbourQuery {
             node_position: &node_position,
             node_body: &node_body,
             point_position: &point_position,
             point_body: &point_body,
-            support_radius: &support_radius,
+            support: &support,
             contact_radius: 0.03 * trial as f64,
         };
         let expected = brute_force(&q);
@@ -82,13 +88,13 @@ fn thread_count_does_not_change_neighbourhoods() {
     let point_position: Vec<Vector3<f64>> =
         (0..4000).map(|_| Vector3::from_fn(|_, _| rng.random_range(0.0..1.0))).collect();
     let point_body = vec![0; 4000];
-    let support_radius = vec![0.08; 4000];
+    let support = vec![Vector3::repeat(0.08); 4000];
     let q = NeighbourQuery {
         node_position: &node_position,
         node_body: &node_body,
         point_position: &point_position,
         point_body: &point_body,
-        support_radius: &support_radius,
+        support: &support,
         contact_radius: 0.0,
     };
     let one = rayon::ThreadPoolBuilder::new()

@@ -176,7 +176,7 @@ pub fn parse(text: &str, file: &str) -> Result<Cloud, DiscretisationError> {
             (0..4).flat_map(|a| (a + 1..4).map(move |b| (a, b))).map(|(a, b)| (v[a] - v[b]).norm()).fold(0.0, f64::max);
         cloud.point_positions.push((v[0] + v[1] + v[2] + v[3]) * 0.25);
         cloud.point_volumes.push(volume);
-        cloud.point_spacing.push(longest);
+        cloud.point_spacing.push(Vector3::repeat(longest));
     }
     Ok(cloud)
 }

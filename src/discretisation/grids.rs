@@ -127,16 +127,18 @@ fn mapped_grid(
                 let corners: [Vector3<f64>; 8] = std::array::from_fn(|c| {
                     cloud.node_positions[node_index(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1))]
                 });
-                let longest_edge = (0..8)
-                    .flat_map(|a| [1, 2, 4].into_iter().filter(move |bit| a & bit == 0).map(move |bit| (a, a | bit)))
-                    .map(|(a, b)| (corners[a] - corners[b]).norm())
-                    .fold(0.0, f64::max);
+                let (lo_corner, hi_corner) = corners
+                    .iter()
+                    .fold((Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)), |(l, h), c| {
+                        (l.inf(c), h.sup(c))
+                    });
+                let extents = hi_corner - lo_corner;
                 let volume = cell_volume(&lo, &hi);
                 match cells {
                     CellKind::Hexahedra => {
                         cloud.point_positions.push(map(&((lo + hi) * 0.5)));
                         cloud.point_volumes.push(volume);
-                        cloud.point_spacing.push(longest_edge);
+                        cloud.point_spacing.push(extents);
                     }
                     CellKind::Tetrahedra => {
                         let tets = KUHN_TETRAHEDRA.map(|t| t.map(|c| corners[c]));
@@ -144,7 +146,7 @@ fn mapped_grid(
                         for t in tets {
                             cloud.point_positions.push((t[0] + t[1] + t[2] + t[3]) * 0.25);
                             cloud.point_volumes.push(volume * tetrahedron_volume(t) / straight);
-                            cloud.point_spacing.push(longest_edge);
+                            cloud.point_spacing.push(extents);
                         }
                     }
                 }

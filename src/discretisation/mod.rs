@@ -63,8 +63,9 @@ pub struct Cloud {
     pub node_positions: Vec<Vector3<f64>>,
     pub point_positions: Vec<Vector3<f64>>,
     pub point_volumes: Vec<f64>,
-    /// Local nodal spacing `h_p` at each material point (longest edge of its cell).
-    pub point_spacing: Vec<f64>,
+    /// Local nodal spacing at each material point along the x, y and z axes (the extents of
+    /// its cell): `h_p`, anisotropic in thin cells.
+    pub point_spacing: Vec<Vector3<f64>>,
 }
 
 /// A discretisation error: the reason, and where (file and line) when it came from a file.
@@ -173,7 +174,7 @@ pub struct Discretisation {
     pub point_position: Vec<Vector3<f64>>,
     pub point_volume: Vec<f64>,
     pub point_mass: Vec<f64>,
-    pub point_spacing: Vec<f64>,
+    pub point_spacing: Vec<Vector3<f64>>,
     pub point_body: Vec<u32>,
     /// Per body: its name and the index ranges of its nodes and material points.
     pub bodies: Vec<BodyRange>,
