@@ -289,8 +289,8 @@ impl ShapeFunctions {
     /// `(M v)_a = sum_p m_p N_a(x_p) sum_b N_b(x_p) v_b`: the consistent mass matrix applied to
     /// a nodal field (interpolate to the material points, weight by mass, gather).
     pub fn consistent_mass_times(&self, point_mass: &[f64], v: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
-        let at_points: Vec<Vector3<f64>> = self.interpolate(v).iter().zip(point_mass).map(|(v, m)| v * *m).collect();
-        self.gather_vector(&at_points, v.len())
+        let at_points = self.interpolate(v);
+        self.scatter(v.len(), |p, k| at_points[p] * (point_mass[p] * self.value[k]))
     }
 
     /// L2 (consistent-mass) projection of material-point velocities onto the nodal basis:
@@ -374,17 +374,15 @@ impl ShapeFunctions {
                 return iteration;
             }
             let alpha = rz / pap;
-            for a in 0..n {
-                v[a] += p[a] * alpha;
-                r[a] -= ap[a] * alpha;
-                z[a] = r[a] * inv_mass[a];
-            }
+            v.par_iter_mut().zip(r.par_iter_mut()).zip(z.par_iter_mut()).enumerate().for_each(|(a, ((va, ra), za))| {
+                *va += p[a] * alpha;
+                *ra -= ap[a] * alpha;
+                *za = *ra * inv_mass[a];
+            });
             let rz_next = deterministic_sum(n, |a| r[a].dot(&z[a]));
             let beta = rz_next / rz;
             rz = rz_next;
-            for a in 0..n {
-                p[a] = z[a] + p[a] * beta;
-            }
+            p.par_iter_mut().zip(z.par_iter()).for_each(|(pa, za)| *pa = za + *pa * beta);
         }
         max_iterations
     }

@@ -167,5 +167,18 @@ pub fn summary(sim: &Simulation, r: &RunResult) -> toml::Table {
         bodies.insert(sim.bodies[b].name.clone(), bt.into());
     }
     t.insert("bodies".into(), bodies.into());
+    let st = &sim.timings;
+    let mut timings = toml::Table::new();
+    for (name, seconds) in [
+        ("kinematics", st.kinematics),
+        ("constitutive", st.constitutive),
+        ("forces", st.forces),
+        ("neighbourhoods", st.neighbourhoods),
+        ("shape_functions", st.shape_functions),
+        ("transfer", st.transfer),
+    ] {
+        timings.insert(name.into(), seconds.into());
+    }
+    t.insert("stage_seconds".into(), timings.into());
     t
 }

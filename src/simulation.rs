@@ -17,7 +17,10 @@ use variational::{Material, Update};
 /// velocities before reconnection) usually meets it at once; the momentum correction makes
 /// conservation independent of it.
 pub const PROJECTION_TOLERANCE: f64 = 1e-6;
-pub const PROJECTION_MAX_ITERATIONS: usize = 100;
+/// Conjugate gradients decrease the error monotonically in the mass norm, so a capped solve is
+/// still a better transfer than the average; near contact the consistent mass of smooth LME
+/// functions is ill-conditioned and the cap is what bounds the cost.
+pub const PROJECTION_MAX_ITERATIONS: usize = 10;
 /// Relative kinetic-energy allowance of a reconnection's velocity transfer: the reshuffled
 /// nodal masses move the kinetic energy of an exactly transferred rigid motion by about this
 /// much, which must not throw the exact transfer away.

@@ -201,3 +201,28 @@ fn history_with_threads(threads: usize) -> String {
 fn results_do_not_depend_on_the_thread_count() {
     assert_eq!(history_with_threads(1), history_with_threads(2));
 }
+
+#[test]
+fn free_fall_under_gravity_accelerates_at_g_and_conserves_energy() {
+    let loaded = case(
+        "free-spinning-block.toml",
+        &["run.gravity=[0.0, 0.0, -9.81e4]", "bodies.block.angular_velocity=[0,0,0]", "run.end_time=1.0"],
+    );
+    let mut sim = Simulation::new(&loaded).unwrap();
+    let (mass, com0, v0, _) = sim.body_summary(0);
+    let e0 = sim.diagnostics().total_energy();
+    for _ in 0..200 {
+        sim.advance().unwrap();
+    }
+    let v = sim.body_summary(0).2;
+    let expected = v0 + Vector3::new(0.0, 0.0, -9.81e4) * sim.time;
+    assert!((v - expected).norm() < 1e-9 * expected.norm(), "velocity {v:?} vs {expected:?}");
+    let d = sim.diagnostics();
+    let work = mass * Vector3::new(0.0, 0.0, -9.81e4).dot(&(sim.body_summary(0).1 - com0));
+    assert!(
+        (d.external_work - work).abs() < 1e-9 * work.abs(),
+        "external work {} vs m g . dx = {work}",
+        d.external_work
+    );
+    assert!((d.total_energy() - e0).abs() < 1e-9 * e0, "energy with external work: {} vs {e0}", d.total_energy());
+}

@@ -208,3 +208,26 @@ fn ctrl_c_ends_the_run_cleanly() {
     let pvd = std::fs::read_to_string(out.join("run.pvd")).unwrap();
     assert_eq!(pvd.matches("<DataSet").count(), 4, "initial and final frames, points and nodes");
 }
+
+#[test]
+fn histories_are_bit_identical_for_one_and_two_threads() {
+    let mut histories = Vec::new();
+    for threads in ["1", "2"] {
+        let out = scratch(&format!("threads{threads}"));
+        let status = otm()
+            .arg("run")
+            .arg(case("colliding-blocks.toml"))
+            .arg("--out")
+            .arg(&out)
+            .args(["--quiet", "--threads", threads, "--set", "run.end_time=1e-6"])
+            .status()
+            .unwrap();
+        assert!(status.success());
+        histories.push((
+            std::fs::read(out.join("history.csv")).unwrap(),
+            std::fs::read(out.join("vtk/points_000001.vtu")).unwrap(),
+        ));
+    }
+    assert!(histories[0].0 == histories[1].0, "history.csv differs between 1 and 2 threads");
+    assert!(histories[0].1 == histories[1].1, "the last frame differs between 1 and 2 threads");
+}

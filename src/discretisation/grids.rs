@@ -101,6 +101,7 @@ fn mapped_grid(
     map: impl Fn(&Vector3<f64>) -> Vector3<f64>,
     cell_volume: impl Fn(&Vector3<f64>, &Vector3<f64>) -> f64,
     cells: CellKind,
+    axis_aligned: bool,
 ) -> Result<Cloud, DiscretisationError> {
     let [nx, ny, nz] = [0, 1, 2].map(|i| axes[i].len() - 1);
     let cell_count = (nx * ny * nz) as f64 * if cells == CellKind::Tetrahedra { 6.0 } else { 1.0 };
@@ -132,7 +133,20 @@ fn mapped_grid(
                     .fold((Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)), |(l, h), c| {
                         (l.inf(c), h.sup(c))
                     });
-                let extents = hi_corner - lo_corner;
+                // Axis-aligned cells have their extents as spacing (thin plate cells stay thin);
+                // curved mapped cells are turned every way, so they get their longest edge in
+                // every direction.
+                let extents = if axis_aligned {
+                    hi_corner - lo_corner
+                } else {
+                    let longest = (0..8)
+                        .flat_map(|a| {
+                            [1, 2, 4].into_iter().filter(move |bit| a & bit == 0).map(move |bit| (a, a | bit))
+                        })
+                        .map(|(a, b)| (corners[a] - corners[b]).norm())
+                        .fold(0.0, f64::max);
+                    Vector3::repeat(longest)
+                };
                 let volume = cell_volume(&lo, &hi);
                 match cells {
                     CellKind::Hexahedra => {
@@ -158,7 +172,7 @@ fn mapped_grid(
 
 /// Tensor grid of the given physical coordinates (box, plate): exact cell volumes.
 pub fn tensor_grid(axes: [Vec<f64>; 3], cells: CellKind) -> Result<Cloud, DiscretisationError> {
-    mapped_grid(axes, |x| *x, |lo, hi| (hi - lo).product(), cells)
+    mapped_grid(axes, |x| *x, |lo, hi| (hi - lo).product(), cells, true)
 }
 
 /// Square [-1,1]^2 onto the unit disc: `(u sqrt(1 - v^2/2), v sqrt(1 - u^2/2))` and its
@@ -220,7 +234,7 @@ pub fn cylinder(
         }
         area * hu * hv * radius * radius * (hi[2] - lo[2])
     };
-    mapped_grid([square.clone(), square, uniform_coordinates(0.0, length, spacing)], map, volume, cells)
+    mapped_grid([square.clone(), square, uniform_coordinates(0.0, length, spacing)], map, volume, cells, false)
 }
 
 pub fn sphere(center: Vector3<f64>, radius: f64, spacing: f64, cells: CellKind) -> Result<Cloud, DiscretisationError> {
@@ -242,7 +256,7 @@ pub fn sphere(center: Vector3<f64>, radius: f64, spacing: f64, cells: CellKind) 
         }
         v * h.product() * radius.powi(3)
     };
-    mapped_grid([cube.clone(), cube.clone(), cube], map, volume, cells)
+    mapped_grid([cube.clone(), cube.clone(), cube], map, volume, cells, false)
 }
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 
 use crate::error::require_positive;
 use crate::kinematics::{from_principal, jacobian, log_principal_stretches};
-use crate::{InternalState, Material, MaterialError, Update};
+use crate::{InternalState, Material, MaterialError, Tangent, Update};
 use nalgebra::{Matrix3, Vector3};
 
 /// Isotropic elastic constants from Young's modulus and Poisson's ratio.
@@ -141,6 +141,21 @@ impl Material for NeoHookean {
     fn reference_wave_speed(&self, _temperature: f64) -> f64 {
         (self.moduli.p_wave() / self.density).sqrt()
     }
+
+    /// `dP_iJ/dF_kL = mu d_ik d_JL + (mu - lambda ln J) F^-1_Jk F^-1_Li + lambda F^-1_Ji F^-1_Lk`.
+    fn tangent(&self, f: &Matrix3<f64>, _state: &InternalState, _step: f64) -> Result<Tangent, MaterialError> {
+        let j = jacobian(f)?;
+        let fi = f.try_inverse().ok_or(MaterialError::Inadmissible { determinant: j })?;
+        let (mu, lambda) = (self.moduli.shear, self.moduli.lame());
+        let ln_j = j.ln();
+        let mut t = Tangent::zeros();
+        for (i, jj, k, l) in (0..81).map(|n| (n % 3, (n / 3) % 3, (n / 9) % 3, n / 27)) {
+            let delta = if i == k && jj == l { mu } else { 0.0 };
+            t[(i + 3 * jj, k + 3 * l)] =
+                delta + (mu - lambda * ln_j) * fi[(jj, k)] * fi[(l, i)] + lambda * fi[(jj, i)] * fi[(l, k)];
+        }
+        Ok(t)
+    }
 }
 
 #[cfg(test)]
@@ -178,6 +193,43 @@ mod tests {
     #[test]
     fn neo_hookean_stress_is_energy_derivative() {
         energy_derivative_check(&NeoHookean::new(7800.0, 200e9, 0.3).unwrap(), &sample_f());
+    }
+
+    #[test]
+    fn tangents_equal_stress_derivatives() {
+        // neo-Hookean: closed form against differences; Hencky: the default differences
+        // against a second, independent difference of the stress.
+        let f = sample_f();
+        let s = InternalState::virgin(298.0);
+        let nh = NeoHookean::new(7800.0, 200e9, 0.3).unwrap();
+        let closed = nh.tangent(&f, &s, 1e-6).unwrap();
+        let eps = 1e-6;
+        for column in 0..9 {
+            let mut fp = f;
+            fp.as_mut_slice()[column] += eps;
+            let mut fm = f;
+            fm.as_mut_slice()[column] -= eps;
+            let dp = (nh.update(&fp, &s, 1e-6).unwrap().first_piola - nh.update(&fm, &s, 1e-6).unwrap().first_piola)
+                / (2.0 * eps);
+            for row in 0..9 {
+                assert_relative_eq!(
+                    closed[(row, column)],
+                    dp.as_slice()[row],
+                    max_relative = 1e-5,
+                    epsilon = 1e-5 * closed.norm()
+                );
+            }
+        }
+        let h = Hencky::new(7800.0, 200e9, 0.3).unwrap();
+        let t = h.tangent(&f, &s, 1e-6).unwrap();
+        // Symmetric (a hyperelastic tangent is the Hessian of W); at F = I positive
+        // semi-definite, its null space the three infinitesimal rotations.
+        assert!((t - t.transpose()).norm() < 1e-6 * t.norm());
+        let at_identity = h.tangent(&Matrix3::identity(), &s, 1e-6).unwrap();
+        let mut eigenvalues: Vec<f64> = at_identity.symmetric_eigenvalues().iter().copied().collect();
+        eigenvalues.sort_by(f64::total_cmp);
+        assert!(eigenvalues[..3].iter().all(|e| e.abs() < 1e-6 * at_identity.norm()), "{eigenvalues:?}");
+        assert!(eigenvalues[3] > 1e-3 * at_identity.norm());
     }
 
     #[test]

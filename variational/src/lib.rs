@@ -15,7 +15,11 @@ pub mod kinematics;
 pub use elastic::{Hencky, NeoHookean};
 pub use error::MaterialError;
 
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, SMatrix};
+
+/// Consistent tangent `dP/dF` as a 9 x 9 matrix on column-major `vec(F)`:
+/// entry `(i + 3 J, k + 3 L)` is `dP_iJ / dF_kL`.
+pub type Tangent = SMatrix<f64, 9, 9>;
 
 /// Internal variables a material point carries between steps (all models share one layout,
 /// so that the solver can store them as flat arrays; elastic models leave them untouched).
@@ -75,4 +79,28 @@ pub trait Material: Send + Sync + std::fmt::Debug {
 
     /// Dilatational wave speed in the undeformed state at temperature `T`.
     fn reference_wave_speed(&self, temperature: f64) -> f64;
+
+    /// The consistent tangent `d^2 W_k / dF^2 = dP/dF` at `F_{k+1}` from `state` (for the
+    /// implicit mode). The default differentiates [`Material::update`] by central differences
+    /// (step `1e-7 |F|`, accurate to about 1e-8 relative); models override it with the
+    /// closed form.
+    fn tangent(
+        &self,
+        deformation_gradient: &Matrix3<f64>,
+        state: &InternalState,
+        step: f64,
+    ) -> Result<Tangent, MaterialError> {
+        let eps = 1e-7 * deformation_gradient.norm().max(1.0);
+        let mut tangent = Tangent::zeros();
+        for column in 0..9 {
+            let mut plus = *deformation_gradient;
+            plus.as_mut_slice()[column] += eps;
+            let mut minus = *deformation_gradient;
+            minus.as_mut_slice()[column] -= eps;
+            let dp = (self.update(&plus, state, step)?.first_piola - self.update(&minus, state, step)?.first_piola)
+                / (2.0 * eps);
+            tangent.column_mut(column).copy_from_slice(dp.as_slice());
+        }
+        Ok(tangent)
+    }
 }
