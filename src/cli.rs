@@ -40,6 +40,12 @@ impl CaseArgs {
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PathArg {
+    Uniaxial,
+    Shear,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum ModeArg {
     Explicit,
     Variational,
@@ -96,6 +102,32 @@ pub enum Inspect {
         #[arg(long, default_value_t = 1e-6)]
         tolerance: f64,
     },
+    /// Drive one material point of a case's material along a homogeneous path; prints CSV
+    /// `strain,stress,plastic_strain,temperature,stored_energy,dissipated_energy`
+    /// (logarithmic axial strain and Cauchy stress for uniaxial stress, shear strain and shear
+    /// stress for simple shear; energies per unit reference volume).
+    Material {
+        #[command(flatten)]
+        case: CaseArgs,
+        /// The material's name in the case.
+        #[arg(long)]
+        material: String,
+        /// `uniaxial` (uniaxial stress) or `shear` (simple shear).
+        #[arg(long, value_enum)]
+        path: PathArg,
+        /// Strain rate (1/s): logarithmic axial rate, or shear rate.
+        #[arg(long)]
+        strain_rate: f64,
+        /// Final strain (negative for compression).
+        #[arg(long = "to", allow_hyphen_values = true)]
+        to: f64,
+        /// Keep the heating of the update (default: isothermal, temperature held).
+        #[arg(long)]
+        adiabatic: bool,
+        /// Load increments.
+        #[arg(long, default_value_t = 1000)]
+        increments: usize,
+    },
     /// Counts, volumes, masses, spacings and neighbour statistics per body; with --out, the
     /// clouds as VTK `.vtu` files.
     Discretisation {
@@ -121,6 +153,10 @@ pub fn run(cli: Cli) -> Result<()> {
             let n = inspect::read_coordinates(&nodes)?;
             let p = inspect::read_coordinates(&points)?;
             print!("{}", inspect::shape_function_table(&n, &p, spacing, gamma, tolerance)?);
+        }
+        Command::Inspect(Inspect::Material { case, material, path, strain_rate, to, adiabatic, increments }) => {
+            let loaded = case.load()?;
+            print!("{}", inspect::material_path(&loaded, &material, path, strain_rate, to, adiabatic, increments)?);
         }
         Command::Inspect(Inspect::Discretisation { case, out }) => {
             let loaded = case.load()?;

@@ -192,3 +192,44 @@ pub fn write_discretisation_vtk(d: &Discretisation, dir: &Path) -> Result<Vec<st
     }
     Ok(written)
 }
+
+/// CSV of one material point driven along a homogeneous path (`inspect material`).
+pub fn material_path(
+    loaded: &LoadedCase,
+    material: &str,
+    path: crate::cli::PathArg,
+    strain_rate: f64,
+    to: f64,
+    adiabatic: bool,
+    increments: usize,
+) -> Result<String> {
+    use variational::paths::{drive, LoadPath};
+    let card = loaded.case.materials.iter().find(|m| m.name == material).with_context(|| {
+        let names: Vec<&str> = loaded.case.materials.iter().map(|m| m.name.as_str()).collect();
+        format!("{}: no material `{material}` (the case defines: {})", loaded.path.display(), names.join(", "))
+    })?;
+    if !(strain_rate.is_finite() && strain_rate > 0.0) {
+        bail!("--strain-rate must be positive, got {strain_rate}");
+    }
+    if !to.is_finite() || to == 0.0 {
+        bail!("--to must be a non-zero finite strain, got {to}");
+    }
+    let model = crate::materials::build(card)
+        .map_err(|e| anyhow::anyhow!("{}: material `{material}`: {e}", loaded.path.display()))?;
+    let temperature = card.reference_temperature.unwrap_or(298.0);
+    let load = match path {
+        crate::cli::PathArg::Uniaxial => LoadPath::UniaxialStress,
+        crate::cli::PathArg::Shear => LoadPath::SimpleShear,
+    };
+    let points = drive(model.as_ref(), load, model.initial_state(temperature), strain_rate, to, increments, adiabatic)
+        .map_err(|e| anyhow::anyhow!("material `{material}`: {e}"))?;
+    let mut out = String::from("strain,stress,plastic_strain,temperature,stored_energy,dissipated_energy\n");
+    for q in points {
+        let _ = writeln!(
+            out,
+            "{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e}",
+            q.strain, q.stress, q.plastic_strain, q.temperature, q.stored_energy, q.dissipated_energy
+        );
+    }
+    Ok(out)
+}

@@ -185,7 +185,7 @@ impl Simulation {
         let mut wave_speed = Vec::with_capacity(n_points);
         for (card, range) in case.bodies.iter().zip(&d.bodies) {
             let m = loaded.material_of(card);
-            let temperature = card.temperature.unwrap_or(298.0);
+            let temperature = card.temperature.or(case.materials[m].reference_temperature).unwrap_or(298.0);
             point_material[range.points.clone()].fill(m as u16);
             internal.extend(std::iter::repeat_n(materials[m].initial_state(temperature), range.points.len()));
             wave_speed.extend(std::iter::repeat_n(materials[m].reference_wave_speed(temperature), range.points.len()));

@@ -171,3 +171,55 @@ fn bad_case_is_one_line_naming_file_key_and_line() {
         "{err}"
     );
 }
+
+#[test]
+fn material_paths_print_the_contract_csv() {
+    let case = concat!(env!("CARGO_MANIFEST_DIR"), "/cases/materials/campaign-materials.toml");
+    let out = otm()
+        .args([
+            "inspect",
+            "material",
+            case,
+            "--material",
+            "al6061-t6",
+            "--path",
+            "uniaxial",
+            "--strain-rate",
+            "1000",
+            "--to",
+            "0.3",
+            "--increments",
+            "300",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("strain,stress,plastic_strain,temperature,stored_energy,dissipated_energy"));
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 301);
+    let last = &rows[300];
+    // Isothermal: the temperature is held; the flow stress is of the order of the yield stress.
+    assert_eq!(last[3], 298.0);
+    assert!(last[1] > 276e6 && last[1] < 600e6, "flow stress {}", last[1]);
+    assert!(last[5] > 0.0, "plastic work dissipated");
+    let out = otm()
+        .args([
+            "inspect",
+            "material",
+            case,
+            "--material",
+            "steal",
+            "--path",
+            "shear",
+            "--strain-rate",
+            "1",
+            "--to",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8(out.stderr).unwrap().contains("no material `steal`"));
+}

@@ -8,12 +8,19 @@
 //!
 //! The crate stands alone: it knows nothing of nodes, shape functions or time integration.
 
+// `!(x > y)` is how NaN is rejected along with out-of-range values: keep it.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+pub mod conic;
 pub mod elastic;
 pub mod error;
+pub mod j2;
 pub mod kinematics;
+pub mod paths;
 
 pub use elastic::{Hencky, NeoHookean};
 pub use error::MaterialError;
+pub use j2::{J2Parameters, J2Thermoviscoplastic, MieGruneisen, UpdateRoute};
 
 use nalgebra::{Matrix3, SMatrix};
 

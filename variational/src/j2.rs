@@ -1,0 +1,359 @@
+//! J2 thermo-viscoplasticity by a variational constitutive update (METHOD.md section 2;
+//! Ortiz & Stainier 1999, Yang, Stainier & Ortiz 2006).
+//!
+//! Kinematics `F = F^e F^p`, `det F^p = 1`; Hencky elasticity in the logarithmic elastic strain
+//! `e = log V^e` with shear and bulk moduli falling linearly to zero at the melting
+//! temperature: `mu(T) = mu_0 theta(T)`, `K(T) = K_0 theta(T)`, `theta = 1 - (T - T0)/(Tm - T0)`;
+//! or, with an equation of state, the Mie-Grueneisen pressure instead of `K(T) tr e`.
+//!
+//! Flow stress: `g(eps_p, epsdot) = sigma_c(eps_p, T) (1 + epsdot/epsdot_0)^(1/m)` with
+//! `sigma_c = Y(T) (1 + eps_p/eps_p0)^(1/n)`, `Y(T) = sigma_y theta(T)^l`.
+//!
+//! The update minimises over the increment `d >= 0` (and the flow direction) the incremental
+//! potential `W_k = W^e(e^tr - d sqrt(3/2) N) + int_0^d g(eps_p + s, s/h) ds`. Radial return on the
+//! log strains reduces it to the convex scalar equation
+//! `G(d) = q^tr - 3 mu d - g(eps_p + d, d/h) = 0` (`q^tr` the trial von Mises Kirchhoff stress),
+//! solved by a Newton iteration safeguarded by the bracket `[0, q^tr / 3 mu]`. The same problem
+//! in general form (a deviatoric plastic strain increment and a second-order cone) is solved by
+//! Clarabel in [`crate::conic`]; both routes agree.
+//!
+//! Heating is staggered: the mechanical update runs at the temperature of `t_k`, then
+//! `rho c dT = beta D` with `D` the work dissipated over the step.
+
+use crate::error::require_positive;
+use crate::kinematics::{from_principal, jacobian};
+use crate::{InternalState, Material, MaterialError, Update};
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+
+/// 12-point Gauss-Legendre points and weights on [-1, 1].
+static GAUSS_12: std::sync::LazyLock<(Vec<f64>, Vec<f64>)> =
+    std::sync::LazyLock::new(|| crate::kinematics::gauss_legendre(12));
+
+/// Mie-Grueneisen equation of state with a linear `Us = c0 + s up` Hugoniot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MieGruneisen {
+    /// Bulk sound speed `c0` (m/s).
+    pub c0: f64,
+    /// Hugoniot slope `s`.
+    pub s: f64,
+    /// Grueneisen parameter `Gamma_0`.
+    pub gamma0: f64,
+}
+
+impl MieGruneisen {
+    /// Hugoniot pressure at compression `eta = 1 - rho0/rho = 1 - J`:
+    /// `p_H = rho0 c0^2 eta / (1 - s eta)^2` in compression, `rho0 c0^2 eta` in tension.
+    pub fn hugoniot_pressure(&self, density: f64, eta: f64) -> f64 {
+        let k = density * self.c0 * self.c0;
+        if eta > 0.0 {
+            k * eta / (1.0 - self.s * eta).powi(2)
+        } else {
+            k * eta
+        }
+    }
+
+    /// Pressure at `J` with thermal energy `rho0 c (T - T0)` per reference volume:
+    /// `p = p_H (1 - Gamma0 eta / 2) + Gamma0 rho0 c (T - T0)`.
+    pub fn pressure(&self, density: f64, j: f64, thermal_energy: f64) -> f64 {
+        let eta = 1.0 - j;
+        self.hugoniot_pressure(density, eta) * (1.0 - 0.5 * self.gamma0 * eta) + self.gamma0 * thermal_energy
+    }
+
+    /// `dp/dJ` at fixed thermal energy.
+    fn pressure_slope(&self, density: f64, j: f64) -> f64 {
+        let eta = 1.0 - j;
+        let k = density * self.c0 * self.c0;
+        let (ph, dph) = if eta > 0.0 {
+            let d = 1.0 - self.s * eta;
+            (k * eta / (d * d), k * (1.0 + self.s * eta) / (d * d * d))
+        } else {
+            (k * eta, k)
+        };
+        -(dph * (1.0 - 0.5 * self.gamma0 * eta) - 0.5 * self.gamma0 * ph)
+    }
+
+    /// Volumetric energy per reference volume `-int_1^J p dJ'` (Gauss-Legendre on `[0, eta]`).
+    fn energy(&self, density: f64, j: f64, thermal_energy: f64) -> f64 {
+        const X: [f64; 5] =
+            [-0.906_179_845_938_664, -0.538_469_310_105_683, 0.0, 0.538_469_310_105_683, 0.906_179_845_938_664];
+        const W: [f64; 5] = [
+            0.236_926_885_056_189,
+            0.478_628_670_499_366,
+            0.568_888_888_888_889,
+            0.478_628_670_499_366,
+            0.236_926_885_056_189,
+        ];
+        let eta = 1.0 - j;
+        let half = 0.5 * eta;
+        X.iter().zip(W).map(|(x, w)| w * half * self.pressure(density, 1.0 - half * (1.0 + x), thermal_energy)).sum()
+    }
+}
+
+/// Parameters of the J2 thermo-viscoplastic model (METHOD.md section 2 names).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct J2Parameters {
+    pub density: f64,
+    pub youngs_modulus: f64,
+    pub poisson_ratio: f64,
+    pub yield_stress: f64,
+    pub reference_plastic_strain: f64,
+    pub hardening_exponent: f64,
+    pub reference_strain_rate: f64,
+    pub rate_sensitivity_exponent: f64,
+    pub specific_heat: f64,
+    pub reference_temperature: f64,
+    pub melting_temperature: f64,
+    pub thermal_softening_exponent: f64,
+    pub taylor_quinney: f64,
+    pub eos: Option<MieGruneisen>,
+}
+
+/// Which solver minimises the incremental potential.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum UpdateRoute {
+    /// Safeguarded scalar Newton on the radial-return equation.
+    #[default]
+    Newton,
+    /// The general form (deviatoric plastic strain increment, second-order cone) by Clarabel.
+    Clarabel,
+}
+
+/// The J2 thermo-viscoplastic material.
+#[derive(Clone, Debug)]
+pub struct J2Thermoviscoplastic {
+    pub p: J2Parameters,
+    shear0: f64,
+    bulk0: f64,
+    pub route: UpdateRoute,
+}
+
+/// The trial state and the converged increment of one radial return.
+#[derive(Clone, Copy, Debug)]
+pub struct Return {
+    /// Plastic increment `d` (equivalent plastic strain over the step).
+    pub increment: f64,
+    /// Flow stress at the converged increment (von Mises Kirchhoff stress after return).
+    pub flow_stress: f64,
+    pub iterations: usize,
+}
+
+fn positive_below(name: &'static str, value: f64, limit: f64, reason: &'static str) -> Result<(), MaterialError> {
+    if value.is_finite() && value > 0.0 && value <= limit {
+        Ok(())
+    } else {
+        Err(MaterialError::Parameter { name, value, reason })
+    }
+}
+
+impl J2Thermoviscoplastic {
+    /// Build, checking every parameter (each error names it).
+    pub fn new(p: J2Parameters, route: UpdateRoute) -> Result<Self, MaterialError> {
+        require_positive("density", p.density)?;
+        let moduli = crate::elastic::ElasticModuli::from_young_poisson(p.youngs_modulus, p.poisson_ratio)?;
+        for (name, v) in [
+            ("yield_stress", p.yield_stress),
+            ("reference_plastic_strain", p.reference_plastic_strain),
+            ("hardening_exponent", p.hardening_exponent),
+            ("reference_strain_rate", p.reference_strain_rate),
+            ("rate_sensitivity_exponent", p.rate_sensitivity_exponent),
+            ("specific_heat", p.specific_heat),
+            ("reference_temperature", p.reference_temperature),
+            ("thermal_softening_exponent", p.thermal_softening_exponent),
+        ] {
+            require_positive(name, v)?;
+        }
+        if !(p.melting_temperature > p.reference_temperature) {
+            return Err(MaterialError::Parameter {
+                name: "melting_temperature",
+                value: p.melting_temperature,
+                reason: "must exceed reference_temperature",
+            });
+        }
+        positive_below("taylor_quinney", p.taylor_quinney, 1.0, "must lie in (0, 1]")?;
+        if let Some(eos) = p.eos {
+            require_positive("eos.c0", eos.c0)?;
+            require_positive("eos.s", eos.s)?;
+            require_positive("eos.gamma0", eos.gamma0)?;
+        }
+        Ok(Self { p, shear0: moduli.shear, bulk0: moduli.bulk, route })
+    }
+
+    /// `theta(T) = 1 - (T - T0)/(Tm - T0)`, clamped to [0, 1].
+    pub fn homologous_factor(&self, temperature: f64) -> f64 {
+        (1.0 - (temperature - self.p.reference_temperature)
+            / (self.p.melting_temperature - self.p.reference_temperature))
+            .clamp(0.0, 1.0)
+    }
+
+    /// Shear and bulk moduli at `T`.
+    pub fn moduli(&self, temperature: f64) -> (f64, f64) {
+        let t = self.homologous_factor(temperature);
+        (self.shear0 * t, self.bulk0 * t)
+    }
+
+    /// `sigma_c(eps_p, T) = sigma_y theta^l (1 + eps_p/eps_p0)^(1/n)`.
+    pub fn hardening_stress(&self, plastic_strain: f64, temperature: f64) -> f64 {
+        let p = &self.p;
+        p.yield_stress
+            * self.homologous_factor(temperature).powf(p.thermal_softening_exponent)
+            * (1.0 + plastic_strain / p.reference_plastic_strain).powf(1.0 / p.hardening_exponent)
+    }
+
+    /// Flow stress `g = sigma_c(eps_p, T) (1 + epsdot/epsdot_0)^(1/m)` and `dg/d(increment)` at
+    /// increment `d` over the step `h` (`eps_p + d`, rate `d/h`).
+    pub fn flow_stress(&self, plastic_strain: f64, increment: f64, step: f64, temperature: f64) -> (f64, f64) {
+        let p = &self.p;
+        let sc = self.hardening_stress(plastic_strain + increment, temperature);
+        let dsc = sc / (p.hardening_exponent * (p.reference_plastic_strain + plastic_strain + increment));
+        let rate = increment / (step * p.reference_strain_rate);
+        let factor = (1.0 + rate).powf(1.0 / p.rate_sensitivity_exponent);
+        let dfactor = factor / (p.rate_sensitivity_exponent * (1.0 + rate) * step * p.reference_strain_rate);
+        (sc * factor, dsc * factor + sc * dfactor)
+    }
+
+    /// Work dissipated by the increment: `int_0^d g(eps_p + s, s/h) ds`. Both power laws
+    /// rise steeply from `s = 0` (`(1 + s/c)^(1/k)` with small `c`): the substitution
+    /// `s = d u^4` smooths them and 12-point Gauss-Legendre in `u` integrates the rest to about
+    /// 1e-9 relative, so that `P = dW_k/dF` holds to that accuracy.
+    pub fn dissipation(&self, plastic_strain: f64, increment: f64, step: f64, temperature: f64) -> f64 {
+        if increment <= 0.0 {
+            return 0.0;
+        }
+        let (points, weights) = &*GAUSS_12;
+        let mut sum = 0.0;
+        for (x, w) in points.iter().zip(weights) {
+            let u = 0.5 * (1.0 + x);
+            let u3 = u * u * u;
+            sum += 0.5
+                * w
+                * 4.0
+                * u3
+                * increment
+                * self.flow_stress(plastic_strain, increment * u3 * u, step, temperature).0;
+        }
+        sum
+    }
+
+    /// Radial return: solve `q^tr - 3 mu d = g(eps_p + d, d/h)` for `d >= 0` by Newton
+    /// safeguarded with the bracket `[0, q^tr / 3 mu]` (bisection when Newton leaves it).
+    pub fn radial_return(
+        &self,
+        trial: f64,
+        shear: f64,
+        plastic_strain: f64,
+        step: f64,
+        temperature: f64,
+    ) -> Result<Return, MaterialError> {
+        let yield_now = self.hardening_stress(plastic_strain, temperature);
+        if trial <= yield_now || shear <= 0.0 {
+            return Ok(Return { increment: 0.0, flow_stress: trial, iterations: 0 });
+        }
+        let residual = |d: f64| {
+            let (g, dg) = self.flow_stress(plastic_strain, d, step, temperature);
+            (trial - 3.0 * shear * d - g, -3.0 * shear - dg)
+        };
+        let (mut lo, mut hi) = (0.0, trial / (3.0 * shear));
+        // Start from the rate-independent elastic-perfectly-plastic estimate.
+        let mut d = ((trial - yield_now) / (3.0 * shear)).clamp(0.0, hi);
+        for iteration in 1..=100 {
+            let (r, dr) = residual(d);
+            if r > 0.0 {
+                lo = d;
+            } else {
+                hi = d;
+            }
+            let scale = trial.abs().max(f64::MIN_POSITIVE);
+            if r.abs() <= 1e-13 * scale || hi - lo <= 1e-15 * (hi.abs() + 1e-300) {
+                let flow = trial - 3.0 * shear * d;
+                return Ok(Return { increment: d, flow_stress: flow, iterations: iteration });
+            }
+            let newton = d - r / dr;
+            d = if newton > lo && newton < hi && newton.is_finite() { newton } else { 0.5 * (lo + hi) };
+        }
+        Err(MaterialError::NotConverged {
+            reason: format!("radial return: q_trial = {trial:e}, eps_p = {plastic_strain:e}"),
+        })
+    }
+
+    /// Elastic trial: principal log strains and directions of `F (F^p)^{-1}`.
+    fn trial(&self, f: &Matrix3<f64>, state: &InternalState) -> Result<(Vector3<f64>, Matrix3<f64>), MaterialError> {
+        let fp_inv = state.plastic_deformation.try_inverse().ok_or(MaterialError::Inadmissible { determinant: 0.0 })?;
+        let fe = f * fp_inv;
+        let be = fe * fe.transpose();
+        let eig = SymmetricEigen::new(be);
+        Ok((eig.eigenvalues.map(|l2| 0.5 * l2.max(f64::MIN_POSITIVE).ln()), eig.eigenvectors))
+    }
+
+    /// The update with the Newton or Clarabel route for the plastic increment.
+    fn update_with(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<Update, MaterialError> {
+        let j = jacobian(f)?;
+        let temperature = state.temperature;
+        let (shear, bulk) = self.moduli(temperature);
+        let (e_trial, directions) = self.trial(f, state)?;
+        let theta = e_trial.sum();
+        let dev_trial = e_trial.map(|e| e - theta / 3.0);
+        let dev_norm = dev_trial.norm();
+        let q_trial = (1.5f64).sqrt() * 2.0 * shear * dev_norm;
+        let increment = match self.route {
+            UpdateRoute::Newton => {
+                self.radial_return(q_trial, shear, state.plastic_strain, step, temperature)?.increment
+            }
+            UpdateRoute::Clarabel => {
+                crate::conic::plastic_increment(self, &dev_trial, shear, state.plastic_strain, step, temperature)?
+            }
+        };
+        // Return along the flow direction N = dev e / |dev e| (sqrt(3/2) d of log strain).
+        let direction = if dev_norm > 0.0 { dev_trial / dev_norm } else { Vector3::zeros() };
+        let plastic_log = direction * ((1.5f64).sqrt() * increment);
+        let dev_e = dev_trial - plastic_log;
+        // Volumetric response: Hencky K(T) tr e, or the equation of state.
+        let thermal_energy = self.p.density * self.p.specific_heat * (temperature - self.p.reference_temperature);
+        let (volumetric_kirchhoff, volumetric_energy, volumetric_modulus) = match &self.p.eos {
+            Some(eos) => (
+                -eos.pressure(self.p.density, j, thermal_energy) * j,
+                eos.energy(self.p.density, j, thermal_energy),
+                (-eos.pressure_slope(self.p.density, j) * j).max(0.0),
+            ),
+            None => (bulk * theta, 0.5 * bulk * theta * theta, bulk),
+        };
+        let tau_principal = dev_e * (2.0 * shear) + Vector3::repeat(volumetric_kirchhoff);
+        let kirchhoff = from_principal(&tau_principal, &directions);
+        let f_inv_t = f.try_inverse().ok_or(MaterialError::Inadmissible { determinant: j })?.transpose();
+        // F^p_{k+1} = exp(sqrt(3/2) d N) F^p_k, with N in the trial principal frame (coaxial).
+        let fp_increment = from_principal(&plastic_log.map(f64::exp), &directions);
+        let dissipated = self.dissipation(state.plastic_strain, increment, step, temperature);
+        let heat = self.p.taylor_quinney * dissipated / (self.p.density * self.p.specific_heat);
+        let new_state = InternalState {
+            plastic_deformation: fp_increment * state.plastic_deformation,
+            plastic_strain: state.plastic_strain + increment,
+            temperature: temperature + heat,
+        };
+        let stored = shear * dev_e.norm_squared() + volumetric_energy;
+        let p_wave = volumetric_modulus.max(bulk) + 4.0 * shear / 3.0;
+        Ok(Update {
+            first_piola: kirchhoff * f_inv_t,
+            cauchy: kirchhoff / j,
+            state: new_state,
+            stored_energy: stored,
+            dissipated_energy: dissipated,
+            plastic_power: dissipated / step,
+            wave_speed: (p_wave.max(f64::MIN_POSITIVE) / (self.p.density / j)).sqrt(),
+        })
+    }
+}
+
+impl Material for J2Thermoviscoplastic {
+    fn density(&self) -> f64 {
+        self.p.density
+    }
+
+    fn update(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<Update, MaterialError> {
+        self.update_with(f, state, step)
+    }
+
+    fn reference_wave_speed(&self, temperature: f64) -> f64 {
+        let (shear, bulk) = self.moduli(temperature);
+        let bulk = self.p.eos.map(|e| self.p.density * e.c0 * e.c0).unwrap_or(bulk);
+        ((bulk + 4.0 * shear / 3.0) / self.p.density).sqrt()
+    }
+}

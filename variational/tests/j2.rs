@@ -1,0 +1,294 @@
+//! J2 thermo-viscoplasticity (METHOD.md section 2): flow law, rate sensitivity, heating,
+//! derivatives of the incremental energy, objectivity, robustness, EOS, both update routes.
+
+use nalgebra::{Matrix3, Rotation3, Vector3};
+use variational::paths::{drive, LoadPath};
+use variational::{InternalState, J2Parameters, J2Thermoviscoplastic, Material, MieGruneisen, UpdateRoute};
+
+fn aluminium() -> J2Parameters {
+    J2Parameters {
+        density: 2700.0,
+        youngs_modulus: 69e9,
+        poisson_ratio: 0.33,
+        yield_stress: 276e6,
+        reference_plastic_strain: 0.001,
+        hardening_exponent: 13.5,
+        reference_strain_rate: 1000.0,
+        rate_sensitivity_exponent: 11.5,
+        specific_heat: 896.0,
+        reference_temperature: 298.0,
+        melting_temperature: 853.0,
+        thermal_softening_exponent: 0.5,
+        taylor_quinney: 0.9,
+        eos: None,
+    }
+}
+
+fn steel() -> J2Parameters {
+    J2Parameters {
+        density: 12695.0,
+        youngs_modulus: 193e9,
+        poisson_ratio: 0.30,
+        yield_stress: 2000e6,
+        reference_plastic_strain: 0.001,
+        hardening_exponent: 22.0,
+        reference_strain_rate: 1.0,
+        rate_sensitivity_exponent: 340.0,
+        specific_heat: 477.0,
+        reference_temperature: 298.0,
+        melting_temperature: 1777.0,
+        thermal_softening_exponent: 1.17,
+        taylor_quinney: 0.9,
+        eos: None,
+    }
+}
+
+fn model(p: J2Parameters) -> J2Thermoviscoplastic {
+    J2Thermoviscoplastic::new(p, UpdateRoute::Newton).unwrap()
+}
+
+#[test]
+fn uniaxial_flow_stress_follows_the_power_laws() {
+    for p in [aluminium(), steel()] {
+        let m = model(p);
+        let rate = 1e3;
+        let path = drive(&m, LoadPath::UniaxialStress, InternalState::virgin(298.0), rate, 1.05, 2100, false).unwrap();
+        let mut checked = 0;
+        for w in path.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            if b.plastic_strain < 0.01 || b.plastic_strain > 1.0 {
+                continue;
+            }
+            let plastic_rate = (b.plastic_strain - a.plastic_strain) / (1.05 / rate / 2100.0);
+            let expected = m.hardening_stress(b.plastic_strain, 298.0)
+                * (1.0 + plastic_rate / p.reference_strain_rate).powf(1.0 / p.rate_sensitivity_exponent);
+            // The flow law is for the Kirchhoff stress J sigma (log-strain formulation).
+            let kirchhoff = b.jacobian * b.stress;
+            assert!(
+                ((kirchhoff - expected) / expected).abs() < 5e-3,
+                "eps_p {}: {kirchhoff} vs {expected}",
+                b.plastic_strain
+            );
+            assert!(b.lateral_stress.abs() < 1e-6 * b.stress.abs(), "uniaxial stress: lateral {}", b.lateral_stress);
+            checked += 1;
+        }
+        assert!(checked > 1000);
+        // The plastic rate is the imposed rate once the elastic transient is over.
+        let last = path[path.len() - 1];
+        let before = path[path.len() - 2];
+        let plastic_rate = (last.plastic_strain - before.plastic_strain) / (1.05 / rate / 2100.0);
+        assert!((plastic_rate / rate - 1.0).abs() < 0.01);
+    }
+}
+
+#[test]
+fn strain_rate_jump_matches_the_power_law() {
+    let p = aluminium();
+    let m = model(p);
+    let slow = drive(&m, LoadPath::UniaxialStress, InternalState::virgin(298.0), 1e2, 0.2, 400, false).unwrap();
+    let at_jump = *slow.last().unwrap();
+    // Continue from the same plastic state at 1e4 1/s: compare flow stresses at equal eps_p.
+    let slow_flow = m.flow_stress(at_jump.plastic_strain, 0.0, 1.0, 298.0).0; // sigma_c
+    let low = slow_flow * (1.0 + 1e2 / p.reference_strain_rate).powf(1.0 / p.rate_sensitivity_exponent);
+    let high = slow_flow * (1.0 + 1e4 / p.reference_strain_rate).powf(1.0 / p.rate_sensitivity_exponent);
+    let fast = drive(&m, LoadPath::UniaxialStress, InternalState::virgin(298.0), 1e4, 0.2, 400, false).unwrap();
+    // Interpolate both curves at the jump's plastic strain.
+    let stress_at = |path: &[variational::paths::PathPoint], ep: f64| {
+        let i = path.iter().position(|q| q.plastic_strain >= ep).unwrap();
+        let (a, b) = (path[i - 1], path[i]);
+        a.stress + (b.stress - a.stress) * (ep - a.plastic_strain) / (b.plastic_strain - a.plastic_strain)
+    };
+    let ep = 0.9 * at_jump.plastic_strain;
+    let ratio = stress_at(&fast, ep) / stress_at(&slow, ep);
+    let expected = high / low;
+    assert!((ratio / expected - 1.0).abs() < 5e-3, "jump ratio {ratio} vs power law {expected}");
+}
+
+#[test]
+fn adiabatic_heating_and_melting() {
+    let p = aluminium();
+    let m = model(p);
+    let path = drive(&m, LoadPath::SimpleShear, InternalState::virgin(298.0), 1e4, 3.0, 3000, true).unwrap();
+    let last = path.last().unwrap();
+    let expected = 298.0 + p.taylor_quinney * last.dissipated_energy / (p.density * p.specific_heat);
+    assert!(((last.temperature - expected) / (expected - 298.0)).abs() < 1e-6, "T {} vs {expected}", last.temperature);
+    assert!(last.temperature > 350.0, "shear heats the metal");
+    // At and above the melting temperature: no shear strength, no shear modulus, no NaN.
+    for t in [853.0, 900.0] {
+        assert_eq!(m.hardening_stress(0.1, t), 0.0);
+        assert_eq!(m.moduli(t).0, 0.0);
+        let mut s = InternalState::virgin(t);
+        s.plastic_strain = 0.3;
+        let mut f = Matrix3::identity();
+        f[(0, 1)] = 0.2;
+        let u = m.update(&f, &s, 1e-6).unwrap();
+        assert!(u.cauchy.iter().all(|v| v.is_finite()) && u.cauchy[(0, 1)].abs() < 1e-6);
+    }
+}
+
+fn plastic_state(m: &J2Thermoviscoplastic) -> InternalState {
+    // A state with plastic history: shear, then compress.
+    let path = drive(m, LoadPath::SimpleShear, InternalState::virgin(298.0), 1e3, 0.3, 60, false).unwrap();
+    let mut s = InternalState::virgin(298.0);
+    s.plastic_strain = path.last().unwrap().plastic_strain;
+    let mut f = Matrix3::identity();
+    f[(0, 1)] = 0.3;
+    let u = m.update(&f, &InternalState::virgin(298.0), 3e-4).unwrap();
+    s.plastic_deformation = u.state.plastic_deformation;
+    s
+}
+
+#[test]
+fn stress_is_the_derivative_of_the_incremental_energy() {
+    for p in [aluminium(), steel()] {
+        let m = model(p);
+        let h = 1e-5;
+        let states = [InternalState::virgin(298.0), plastic_state(&m)];
+        let gradients = [
+            Matrix3::new(1.0005, 0.0002, 0.0, 0.0001, 0.9998, 0.0, 0.0, 0.0, 0.9999),
+            Matrix3::new(1.03, 0.04, 0.01, -0.02, 0.98, 0.005, 0.0, 0.01, 0.995),
+        ];
+        for s in &states {
+            for f in &gradients {
+                let u = m.update(f, s, h).unwrap();
+                let energy = |g: &Matrix3<f64>| {
+                    let v = m.update(g, s, h).unwrap();
+                    v.stored_energy + v.dissipated_energy
+                };
+                let eps = 1e-7;
+                for c in 0..9 {
+                    let (mut fp, mut fm) = (*f, *f);
+                    fp.as_mut_slice()[c] += eps;
+                    fm.as_mut_slice()[c] -= eps;
+                    let d = (energy(&fp) - energy(&fm)) / (2.0 * eps);
+                    let pc = u.first_piola.as_slice()[c];
+                    assert!((pc - d).abs() <= 1e-6 * u.first_piola.norm() + 1e-3, "component {c}: P {pc} vs dW/dF {d}");
+                }
+                // The tangent against differences of the stress.
+                let t = m.tangent(f, s, h).unwrap();
+                let eps = 1e-6;
+                for c in 0..9 {
+                    let (mut fp, mut fm) = (*f, *f);
+                    fp.as_mut_slice()[c] += eps;
+                    fm.as_mut_slice()[c] -= eps;
+                    let dp = (m.update(&fp, s, h).unwrap().first_piola - m.update(&fm, s, h).unwrap().first_piola)
+                        / (2.0 * eps);
+                    for r in 0..9 {
+                        assert!((t[(r, c)] - dp.as_slice()[r]).abs() <= 1e-5 * t.norm(), "tangent ({r},{c})");
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn objectivity() {
+    let m = model(aluminium());
+    let s = plastic_state(&m);
+    let f = Matrix3::new(1.03, 0.04, 0.01, -0.02, 0.98, 0.005, 0.0, 0.01, 0.995);
+    let r = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(Vector3::new(0.3, -0.5, 0.8)), 0.7).into_inner();
+    let u = m.update(&f, &s, 1e-5).unwrap();
+    let v = m.update(&(r * f), &s, 1e-5).unwrap();
+    let rotated = r * u.cauchy * r.transpose();
+    assert!(
+        (v.cauchy - rotated).norm() <= 1e-12 * u.cauchy.norm() * 10.0,
+        "{:e}",
+        (v.cauchy - rotated).norm() / u.cauchy.norm()
+    );
+    for (a, b) in [
+        (u.stored_energy, v.stored_energy),
+        (u.dissipated_energy, v.dissipated_energy),
+        (u.state.plastic_strain, v.state.plastic_strain),
+        (u.state.temperature, v.state.temperature),
+    ] {
+        assert!((a - b).abs() <= 1e-12 * a.abs().max(1e-300) * 10.0, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn large_shear_and_compression_converge() {
+    for p in [aluminium(), steel()] {
+        let m = model(p);
+        let shear = drive(&m, LoadPath::SimpleShear, InternalState::virgin(298.0), 1e3, 5.0, 2500, true).unwrap();
+        assert!(shear.iter().all(|q| q.stress.is_finite()));
+        // 80% compression: final stretch 0.2, log strain ln 0.2.
+        let comp =
+            drive(&m, LoadPath::UniaxialStress, InternalState::virgin(298.0), -1e3, (0.2f64).ln(), 2000, true).unwrap();
+        assert!(comp.iter().all(|q| q.stress.is_finite() && q.stress <= 1e-6));
+        assert!(comp.last().unwrap().plastic_strain > 1.5);
+    }
+}
+
+#[test]
+fn hugoniot_pressure() {
+    let eos = MieGruneisen { c0: 5240.0, s: 1.4, gamma0: 1.97 };
+    for eta in [0.01, 0.05, 0.1, 0.2, 0.3] {
+        let expected = 2700.0 * 5240.0f64.powi(2) * eta / (1.0 - 1.4 * eta).powi(2);
+        let p = eos.hugoniot_pressure(2700.0, eta);
+        assert!(((p - expected) / expected).abs() < 1e-10);
+    }
+    // Through the material: pure compression at T0 carries p = p_H (1 - Gamma0 eta / 2).
+    let mut params = aluminium();
+    params.eos = Some(eos);
+    let m = model(params);
+    let j: f64 = 0.9;
+    let f = Matrix3::identity() * j.cbrt();
+    let u = m.update(&f, &InternalState::virgin(298.0), 1e-6).unwrap();
+    let expected = eos.hugoniot_pressure(2700.0, 0.1) * (1.0 - 0.5 * 1.97 * 0.1);
+    let pressure = -u.cauchy.trace() / 3.0;
+    assert!(((pressure - expected) / expected).abs() < 1e-10, "{pressure} vs {expected}");
+}
+
+#[test]
+fn bad_parameters_are_named_errors() {
+    type Mutation = Box<dyn Fn(&mut J2Parameters)>;
+    let cases: Vec<(Mutation, &str)> = vec![
+        (Box::new(|p| p.youngs_modulus = -1.0), "youngs_modulus"),
+        (Box::new(|p| p.hardening_exponent = 0.0), "hardening_exponent"),
+        (Box::new(|p| p.melting_temperature = 200.0), "melting_temperature"),
+        (Box::new(|p| p.taylor_quinney = 1.5), "taylor_quinney"),
+        (Box::new(|p| p.rate_sensitivity_exponent = f64::NAN), "rate_sensitivity_exponent"),
+        (Box::new(|p| p.eos = Some(MieGruneisen { c0: -1.0, s: 1.0, gamma0: 1.0 })), "eos.c0"),
+    ];
+    for (mutate, name) in cases {
+        let mut p = aluminium();
+        mutate(&mut p);
+        let e = J2Thermoviscoplastic::new(p, UpdateRoute::Newton).unwrap_err();
+        assert!(e.to_string().contains(name), "{e}");
+    }
+}
+
+#[test]
+fn newton_and_clarabel_routes_agree() {
+    // Random plastic states: both routes give the same update to 1e-8 relative.
+    let mut seed = 12345u64;
+    let mut rand = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for p in [aluminium(), steel()] {
+        let newton = J2Thermoviscoplastic::new(p, UpdateRoute::Newton).unwrap();
+        let clarabel = J2Thermoviscoplastic::new(p, UpdateRoute::Clarabel).unwrap();
+        let mut plastic = 0;
+        for _ in 0..20 {
+            let mut f = Matrix3::identity();
+            for v in f.iter_mut() {
+                *v += 0.04 * (rand() - 0.5);
+            }
+            let mut s = InternalState::virgin(298.0 + 300.0 * rand());
+            s.plastic_strain = 0.5 * rand();
+            let h = 10f64.powf(-7.0 + 3.0 * rand());
+            let a = newton.update(&f, &s, h).unwrap();
+            let b = clarabel.update(&f, &s, h).unwrap();
+            let increment = a.state.plastic_strain - s.plastic_strain;
+            if increment > 0.0 {
+                plastic += 1;
+                let other = b.state.plastic_strain - s.plastic_strain;
+                assert!(((increment - other) / increment).abs() < 1e-8, "increments {increment} vs {other}");
+            }
+            assert!((a.first_piola - b.first_piola).norm() <= 1e-8 * a.first_piola.norm());
+        }
+        assert!(plastic > 10, "the states must be plastic");
+    }
+}
