@@ -66,6 +66,9 @@ pub struct ShapeFunctions {
     pub lme_seconds: f64,
 }
 
+/// A projection of nodal vectors onto the admissible ones (the boundary conditions).
+pub type Constraint<'a> = dyn Fn(&mut [Vector3<f64>]) + Sync + 'a;
+
 /// Material points per parallel task.
 const CHUNK: usize = 512;
 
@@ -300,7 +303,10 @@ impl ShapeFunctions {
     /// lumped masses, so the exact solution conserves linear momentum; since CG stops at a
     /// tolerance, a rigid-body correction (a uniform velocity and a rotation about the nodal
     /// centre of mass) then restores the given linear and angular momentum (the nodal ones
-    /// before reconnection) to round-off. Returns the iterations taken.
+    /// before reconnection) to round-off. With nodal boundary conditions (`constrain`, the
+    /// projection onto admissible velocities) the problem is posed on the admissible space
+    /// (projected CG), exact for admissible fields, and momenta are not corrected (the
+    /// supports change them physically). Returns the iterations taken.
     #[allow(clippy::too_many_arguments)]
     pub fn project(
         &self,
@@ -312,9 +318,13 @@ impl ShapeFunctions {
         v: &mut [Vector3<f64>],
         tolerance: f64,
         max_iterations: usize,
+        constrain: Option<&Constraint<'_>>,
     ) -> usize {
         let iterations =
-            self.conjugate_gradients(point_mass, lumped_mass, point_velocity, v, tolerance, max_iterations);
+            self.conjugate_gradients(point_mass, lumped_mass, point_velocity, v, tolerance, max_iterations, constrain);
+        if constrain.is_some() {
+            return iterations;
+        }
         let n = v.len();
         let total_mass = deterministic_sum(n, |a| lumped_mass[a]);
         if total_mass <= 0.0 {
@@ -349,10 +359,18 @@ impl ShapeFunctions {
         v: &mut [Vector3<f64>],
         tolerance: f64,
         max_iterations: usize,
+        constrain: Option<&Constraint<'_>>,
     ) -> usize {
         let n = v.len();
+        let project = |x: &mut [Vector3<f64>]| {
+            if let Some(c) = constrain {
+                c(x)
+            }
+        };
         let momentum: Vec<Vector3<f64>> = point_velocity.iter().zip(point_mass).map(|(v, m)| v * *m).collect();
-        let b = self.gather_vector(&momentum, n);
+        let mut b = self.gather_vector(&momentum, n);
+        project(&mut b);
+        project(v);
         let b_norm = deterministic_sum(n, |a| b[a].norm_squared()).sqrt();
         if b_norm == 0.0 {
             v.iter_mut().for_each(|x| *x = Vector3::zeros());
@@ -361,6 +379,7 @@ impl ShapeFunctions {
         let inv_mass: Vec<f64> = lumped_mass.iter().map(|m| if *m > 0.0 { 1.0 / m } else { 0.0 }).collect();
         let mv = self.consistent_mass_times(point_mass, v);
         let mut r: Vec<Vector3<f64>> = (0..n).map(|a| b[a] - mv[a]).collect();
+        project(&mut r);
         let mut z: Vec<Vector3<f64>> = (0..n).map(|a| r[a] * inv_mass[a]).collect();
         let mut p = z.clone();
         let mut rz = deterministic_sum(n, |a| r[a].dot(&z[a]));
@@ -374,11 +393,14 @@ impl ShapeFunctions {
                 return iteration;
             }
             let alpha = rz / pap;
-            v.par_iter_mut().zip(r.par_iter_mut()).zip(z.par_iter_mut()).enumerate().for_each(|(a, ((va, ra), za))| {
+            v.par_iter_mut().zip(r.par_iter_mut()).enumerate().for_each(|(a, (va, ra))| {
                 *va += p[a] * alpha;
                 *ra -= ap[a] * alpha;
-                *za = *ra * inv_mass[a];
             });
+            // Projected CG: the residual lives on the admissible space (P commutes with the
+            // lumped mass, node by node).
+            project(&mut r);
+            z.par_iter_mut().zip(r.par_iter()).enumerate().for_each(|(a, (za, ra))| *za = ra * inv_mass[a]);
             let rz_next = deterministic_sum(n, |a| r[a].dot(&z[a]));
             let beta = rz_next / rz;
             rz = rz_next;

@@ -490,8 +490,9 @@ impl Simulation {
         let momentum: Vec<Vector3<f64>> =
             self.points.mass.iter().zip(&self.points.velocity).map(|(m, v)| v * *m).collect();
         let nodal = self.shape.gather_vector(&momentum, n);
-        let average: Vec<Vector3<f64>> =
+        let mut average: Vec<Vector3<f64>> =
             nodal.iter().zip(&self.nodes.mass).map(|(p, m)| if *m > 0.0 { p / *m } else { Vector3::zeros() }).collect();
+        self.constraints.apply(&mut average);
         let iterations = match self.settings.velocity_transfer {
             VelocityTransfer::Pic | VelocityTransfer::Flip => {
                 self.nodes.velocity = average;
@@ -499,6 +500,8 @@ impl Simulation {
             }
             VelocityTransfer::Projection => {
                 let mut v = std::mem::take(&mut self.nodes.velocity);
+                let constraints = &self.constraints;
+                let constrain = (!constraints.is_empty()).then_some(|x: &mut [Vector3<f64>]| constraints.apply(x));
                 let it = self.shape.project(
                     &self.points.mass,
                     &self.nodes.position,
@@ -508,6 +511,7 @@ impl Simulation {
                     &mut v,
                     PROJECTION_TOLERANCE,
                     PROJECTION_MAX_ITERATIONS,
+                    constrain.as_ref().map(|c| c as &crate::action::Constraint<'_>),
                 );
                 // The projection is exact for rigid and linear fields but, unlike the average,
                 // can overshoot near velocity jumps (bodies meeting): blend back towards the
