@@ -125,6 +125,7 @@ fn elastic_wave_front_travels_at_the_dilatational_speed() {
         samples.push((sim.time, front(&sim, -10.0)));
     }
     let speed = (samples[1].1 - samples[0].1) / (samples[1].0 - samples[0].0);
+    eprintln!("measured front speed {speed:.1} m/s, c = {c:.1} m/s ({:+.2}%)", 100.0 * (speed - c) / c);
     assert!(((speed - c) / c).abs() < 0.03, "front speed {speed:.1} m/s vs c = {c:.1} m/s");
 }
 
@@ -141,6 +142,7 @@ fn elastic_vibration_energy_does_not_drift() {
         worst = worst.max((d.total_energy() - e0).abs() / e0);
         min_kinetic = min_kinetic.min(d.kinetic_energy);
     }
+    eprintln!("elastic vibration: largest energy error over 20 periods {worst:e}");
     assert!(worst < 0.01, "energy error {worst:e} over 20 periods");
     assert!(min_kinetic < 0.5 * e0, "the bar must actually vibrate (kinetic energy down to {min_kinetic:e} of {e0:e})");
 }

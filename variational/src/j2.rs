@@ -351,6 +351,85 @@ impl Material for J2Thermoviscoplastic {
         self.update_with(f, state, step)
     }
 
+    /// Closed-form consistent tangent. With `b = F C_p^{-1} F^T = sum x_i n_i n_i^T`,
+    /// `e_i = ln(x_i)/2` and the algorithmic moduli `D_ij = d tau_i / d e_j` of the return,
+    /// `D = 2 mu I_dev + kappa 1 1^T` (elastic) or
+    /// `D = 2 mu I_dev - 6 mu^2/(3 mu + g') N N^T - sqrt(6) mu d (I_dev - N N^T)/|dev e^tr| + kappa 1 1^T`
+    /// (plastic, `g' = dg/dd`); then in the principal frame `d tau_ii = sum_j D_ij db_jj/(2 x_j)`,
+    /// `d tau_ij = (tau_i - tau_j)/(x_i - x_j) db_ij` (its limit `(D_ii - D_ij)/(2 x_i)` for
+    /// equal `x`), and `dP = d tau F^{-T} - tau F^{-T} dF^T F^{-T}`.
+    fn tangent(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<crate::Tangent, MaterialError> {
+        let j = jacobian(f)?;
+        let temperature = state.temperature;
+        let (shear, bulk) = self.moduli(temperature);
+        let fp_inv = state.plastic_deformation.try_inverse().ok_or(MaterialError::Inadmissible { determinant: 0.0 })?;
+        let cp_inv = fp_inv * fp_inv.transpose();
+        let b = f * cp_inv * f.transpose();
+        let eig = SymmetricEigen::new(b);
+        let (x, q) = (eig.eigenvalues, eig.eigenvectors);
+        let e_trial = x.map(|xi| 0.5 * xi.max(f64::MIN_POSITIVE).ln());
+        let theta = e_trial.sum();
+        let dev_trial = e_trial.map(|e| e - theta / 3.0);
+        let dev_norm = dev_trial.norm();
+        let q_trial = 1.5f64.sqrt() * 2.0 * shear * dev_norm;
+        let ret = self.radial_return(q_trial, shear, state.plastic_strain, step, temperature)?;
+        let thermal_energy = self.p.density * self.p.specific_heat * (temperature - self.p.reference_temperature);
+        let (tau_vol, kappa) = match &self.p.eos {
+            Some(eos) => {
+                let p = eos.pressure(self.p.density, j, thermal_energy);
+                (-p * j, -j * (p + j * eos.pressure_slope(self.p.density, j)))
+            }
+            None => (bulk * theta, bulk),
+        };
+        let ones = Matrix3::from_element(1.0);
+        let dev_projector = Matrix3::identity() - ones / 3.0;
+        let mut moduli = dev_projector * (2.0 * shear) + ones * kappa;
+        let direction = if dev_norm > 0.0 { dev_trial / dev_norm } else { Vector3::zeros() };
+        if ret.increment > 0.0 {
+            let (_, slope) = self.flow_stress(state.plastic_strain, ret.increment, step, temperature);
+            let nn = direction * direction.transpose();
+            moduli -= nn * (6.0 * shear * shear / (3.0 * shear + slope));
+            moduli -= (dev_projector - nn) * (6.0f64.sqrt() * shear * ret.increment / dev_norm);
+        }
+        let dev_e = dev_trial - direction * (1.5f64.sqrt() * ret.increment);
+        let tau_principal = dev_e * (2.0 * shear) + Vector3::repeat(tau_vol);
+        let tau = from_principal(&tau_principal, &q);
+        let f_inv_t = f.try_inverse().ok_or(MaterialError::Inadmissible { determinant: j })?.transpose();
+        let a = cp_inv * f.transpose();
+        let scale = x.max();
+        let mut shear_coefficient = Matrix3::zeros();
+        for i in 0..3 {
+            for k in 0..3 {
+                if i != k {
+                    shear_coefficient[(i, k)] = if (x[i] - x[k]).abs() > 1e-10 * scale {
+                        (tau_principal[i] - tau_principal[k]) / (x[i] - x[k])
+                    } else {
+                        (moduli[(i, i)] - moduli[(i, k)]) / (2.0 * x[i])
+                    };
+                }
+            }
+        }
+        let mut tangent = crate::Tangent::zeros();
+        for column in 0..9 {
+            let mut df = Matrix3::zeros();
+            df.as_mut_slice()[column] = 1.0;
+            let dfa = df * a;
+            let db = q.transpose() * (dfa + dfa.transpose()) * q;
+            let mut dtau = Matrix3::zeros();
+            for i in 0..3 {
+                dtau[(i, i)] = (0..3).map(|k| moduli[(i, k)] * db[(k, k)] / (2.0 * x[k])).sum();
+                for k in 0..3 {
+                    if i != k {
+                        dtau[(i, k)] = shear_coefficient[(i, k)] * db[(i, k)];
+                    }
+                }
+            }
+            let dp = q * dtau * q.transpose() * f_inv_t - tau * f_inv_t * df.transpose() * f_inv_t;
+            tangent.column_mut(column).copy_from_slice(dp.as_slice());
+        }
+        Ok(tangent)
+    }
+
     fn reference_wave_speed(&self, temperature: f64) -> f64 {
         let (shear, bulk) = self.moduli(temperature);
         let bulk = self.p.eos.map(|e| self.p.density * e.c0 * e.c0).unwrap_or(bulk);

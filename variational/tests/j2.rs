@@ -140,7 +140,9 @@ fn plastic_state(m: &J2Thermoviscoplastic) -> InternalState {
 
 #[test]
 fn stress_is_the_derivative_of_the_incremental_energy() {
-    for p in [aluminium(), steel()] {
+    let mut with_eos = aluminium();
+    with_eos.eos = Some(MieGruneisen { c0: 5240.0, s: 1.4, gamma0: 1.97 });
+    for p in [aluminium(), steel(), with_eos] {
         let m = model(p);
         let h = 1e-5;
         let states = [InternalState::virgin(298.0), plastic_state(&m)];
