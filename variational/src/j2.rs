@@ -25,9 +25,9 @@ use crate::kinematics::{from_principal, jacobian};
 use crate::{InternalState, Material, MaterialError, Update};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
-/// 12-point Gauss-Legendre points and weights on [-1, 1].
-static GAUSS_12: std::sync::LazyLock<(Vec<f64>, Vec<f64>)> =
-    std::sync::LazyLock::new(|| crate::kinematics::gauss_legendre(12));
+/// 8-point Gauss-Legendre points and weights on [-1, 1].
+static GAUSS_8: std::sync::LazyLock<(Vec<f64>, Vec<f64>)> =
+    std::sync::LazyLock::new(|| crate::kinematics::gauss_legendre(8));
 
 /// Mie-Grueneisen equation of state with a linear `Us = c0 + s up` Hugoniot.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -213,13 +213,13 @@ impl J2Thermoviscoplastic {
 
     /// Work dissipated by the increment: `int_0^d g(eps_p + s, s/h) ds`. Both power laws
     /// rise steeply from `s = 0` (`(1 + s/c)^(1/k)` with small `c`): the substitution
-    /// `s = d u^4` smooths them and 12-point Gauss-Legendre in `u` integrates the rest to about
-    /// 1e-9 relative, so that `P = dW_k/dF` holds to that accuracy.
+    /// `s = d u^4` smooths them and 8-point Gauss-Legendre in `u` integrates the rest to better
+    /// than 1e-7 relative (6 points do not: the `P = dW_k/dF` test at 1e-6 fails with them).
     pub fn dissipation(&self, plastic_strain: f64, increment: f64, step: f64, temperature: f64) -> f64 {
         if increment <= 0.0 {
             return 0.0;
         }
-        let (points, weights) = &*GAUSS_12;
+        let (points, weights) = &*GAUSS_8;
         let mut sum = 0.0;
         for (x, w) in points.iter().zip(weights) {
             let u = 0.5 * (1.0 + x);

@@ -194,7 +194,7 @@ fn objectivity() {
     let v = m.update(&(r * f), &s, 1e-5).unwrap();
     let rotated = r * u.cauchy * r.transpose();
     assert!(
-        (v.cauchy - rotated).norm() <= 1e-12 * u.cauchy.norm() * 10.0,
+        (v.cauchy - rotated).norm() <= 1e-12 * u.cauchy.norm(),
         "{:e}",
         (v.cauchy - rotated).norm() / u.cauchy.norm()
     );
@@ -204,7 +204,7 @@ fn objectivity() {
         (u.state.plastic_strain, v.state.plastic_strain),
         (u.state.temperature, v.state.temperature),
     ] {
-        assert!((a - b).abs() <= 1e-12 * a.abs().max(1e-300) * 10.0, "{a} vs {b}");
+        assert!((a - b).abs() <= 1e-12 * a.abs().max(1e-300), "{a} vs {b}");
     }
 }
 
