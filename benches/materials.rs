@@ -37,10 +37,7 @@ fn j2(c: &mut Criterion) {
     let mut group = c.benchmark_group("j2_update");
     group.bench_function("newton", |b| b.iter(|| black_box(newton.update(black_box(&f), &state, h).unwrap())));
     group.bench_function("newton_with_tangent", |b| {
-        b.iter(|| {
-            let u = newton.update(black_box(&f), &state, h).unwrap();
-            (u, newton.tangent(black_box(&f), &state, h).unwrap())
-        })
+        b.iter(|| black_box(newton.update_with_tangent(black_box(&f), &state, h).unwrap()))
     });
     group.bench_function("clarabel", |b| b.iter(|| black_box(clarabel.update(black_box(&f), &state, h).unwrap())));
     group.finish();

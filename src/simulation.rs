@@ -379,14 +379,17 @@ impl Simulation {
         let quadrature = self.settings.quadrature;
         debug_assert!(quadrature.is_explicit(), "implicit quadratures take the Newton path");
         let n = self.nodes.len();
-        let inv_mass: Vec<f64> = self.nodes.mass.iter().map(|m| if *m > 0.0 { 1.0 / m } else { 0.0 }).collect();
+        let inv_mass: Vec<f64> = self.nodes.mass.par_iter().map(|m| if *m > 0.0 { 1.0 / m } else { 0.0 }).collect();
 
         // p_k = -D1 L_k(x_k, y): m (y - x_k) / h = p_k + h w_0 f_k (diagonal, exact).
         let w0 = quadrature.start_weight();
-        let mut velocity_mid: Vec<Vector3<f64>> =
-            (0..n).map(|a| self.nodes.velocity[a] + self.nodes.force[a] * (h * w0 * inv_mass[a])).collect();
+        let mut velocity_mid: Vec<Vector3<f64>> = (0..n)
+            .into_par_iter()
+            .map(|a| self.nodes.velocity[a] + self.nodes.force[a] * (h * w0 * inv_mass[a]))
+            .collect();
         self.constraints.apply(&mut velocity_mid);
-        let next_position: Vec<Vector3<f64>> = (0..n).map(|a| self.nodes.position[a] + velocity_mid[a] * h).collect();
+        let next_position: Vec<Vector3<f64>> =
+            (0..n).into_par_iter().map(|a| self.nodes.position[a] + velocity_mid[a] * h).collect();
 
         // Step mapping and constitutive updates at x_{k+1} (trial).
         let (point_position, step_gradient) = self.shape.map_points(&next_position);
@@ -397,13 +400,13 @@ impl Simulation {
         let t_constitutive = clock.elapsed().as_secs_f64();
 
         // p_{k+1} = D2 L_k: m v_{k+1} = m (x_{k+1} - x_k) / h + h w_1 f(x_{k+1}).
-        let first_piola: Vec<Matrix3<f64>> = updates.iter().map(|u| u.first_piola).collect();
+        let first_piola: Vec<Matrix3<f64>> = updates.par_iter().map(|u| u.first_piola).collect();
         let internal = self.shape.internal_force(&self.force_stress(&first_piola), n);
         let external = self.external_forces();
         let w1 = quadrature.end_weight();
-        let force: Vec<Vector3<f64>> = internal.iter().zip(&external).map(|(fi, fe)| fi + fe).collect();
+        let force: Vec<Vector3<f64>> = internal.par_iter().zip(&external).map(|(fi, fe)| fi + fe).collect();
         let mut velocity: Vec<Vector3<f64>> =
-            (0..n).map(|a| velocity_mid[a] + force[a] * (h * w1 * inv_mass[a])).collect();
+            (0..n).into_par_iter().map(|a| velocity_mid[a] + force[a] * (h * w1 * inv_mass[a])).collect();
         self.constraints.apply(&mut velocity);
         let t_forces = clock.elapsed().as_secs_f64();
         self.external_work += deterministic_sum(n, |a| {
@@ -420,15 +423,19 @@ impl Simulation {
         self.nodes.force = force;
         self.nodes.external_force = external;
         let p = &mut self.points;
-        for (i, u) in updates.into_iter().enumerate() {
-            p.volume[i] = p.reference_volume[i] * deformation[i].determinant();
-            p.internal[i] = u.state;
-            p.cauchy_stress[i] = if p.failed[i] { Matrix3::zeros() } else { u.cauchy };
-            p.first_piola_stress[i] = u.first_piola;
-            p.stored_energy[i] = u.stored_energy;
-            p.dissipated_energy[i] += u.dissipated_energy;
-            p.wave_speed[i] = u.wave_speed;
-        }
+        p.volume
+            .par_iter_mut()
+            .zip(&p.reference_volume)
+            .zip(&deformation)
+            .for_each(|((v, v0), f)| *v = v0 * f.determinant());
+        p.internal.par_iter_mut().zip(&updates).for_each(|(s, u)| *s = u.state);
+        p.cauchy_stress.par_iter_mut().zip(&updates).zip(&p.failed).for_each(|((c, u), failed)| {
+            *c = if *failed { Matrix3::zeros() } else { u.cauchy };
+        });
+        p.first_piola_stress = first_piola;
+        p.stored_energy.par_iter_mut().zip(&updates).for_each(|(w, u)| *w = u.stored_energy);
+        p.dissipated_energy.par_iter_mut().zip(&updates).for_each(|(d, u)| *d += u.dissipated_energy);
+        p.wave_speed.par_iter_mut().zip(&updates).for_each(|(c, u)| *c = u.wave_speed);
         p.position = point_position;
         p.deformation = deformation;
         self.points.velocity = match self.settings.velocity_transfer {

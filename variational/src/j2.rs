@@ -127,6 +127,19 @@ pub struct J2Thermoviscoplastic {
     pub route: UpdateRoute,
 }
 
+/// Principal quantities of an update that its tangent needs.
+struct Principal {
+    /// Eigenvalues `x_i` of the trial `b^e` and their directions (columns).
+    stretches_squared: Vector3<f64>,
+    directions: Matrix3<f64>,
+    dev_trial: Vector3<f64>,
+    increment: f64,
+    /// `dg/dd` at the converged increment.
+    slope: f64,
+    /// Principal Kirchhoff stresses after the return.
+    tau: Vector3<f64>,
+}
+
 /// The trial state and the converged increment of one radial return.
 #[derive(Clone, Copy, Debug)]
 pub struct Return {
@@ -284,8 +297,15 @@ impl J2Thermoviscoplastic {
         Ok((eig.eigenvalues.map(|l2| 0.5 * l2.max(f64::MIN_POSITIVE).ln()), eig.eigenvectors))
     }
 
-    /// The update with the Newton or Clarabel route for the plastic increment.
-    fn update_with(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<Update, MaterialError> {
+    /// The update with the Newton or Clarabel route for the plastic increment, and on request
+    /// the closed-form consistent tangent (see [`Material::tangent`] below for the formulas).
+    fn update_with(
+        &self,
+        f: &Matrix3<f64>,
+        state: &InternalState,
+        step: f64,
+        want_tangent: bool,
+    ) -> Result<(Update, Option<crate::Tangent>), MaterialError> {
         let j = jacobian(f)?;
         let temperature = state.temperature;
         let (shear, bulk) = self.moduli(temperature);
@@ -330,7 +350,35 @@ impl J2Thermoviscoplastic {
         };
         let stored = shear * dev_e.norm_squared() + volumetric_energy;
         let p_wave = volumetric_modulus.max(bulk) + 4.0 * shear / 3.0;
-        Ok(Update {
+        let tangent = if want_tangent {
+            // kappa = d tau_vol / d ln J.
+            let kappa = match &self.p.eos {
+                Some(eos) => {
+                    let p = eos.pressure(self.p.density, j, thermal_energy);
+                    -j * (p + j * eos.pressure_slope(self.p.density, j))
+                }
+                None => bulk,
+            };
+            let slope = if increment > 0.0 {
+                self.flow_stress(state.plastic_strain, increment, step, temperature).1
+            } else {
+                0.0
+            };
+            let fp_inv =
+                state.plastic_deformation.try_inverse().ok_or(MaterialError::Inadmissible { determinant: 0.0 })?;
+            let principal = Principal {
+                stretches_squared: e_trial.map(|e| (2.0 * e).exp()),
+                directions,
+                dev_trial,
+                increment,
+                slope,
+                tau: tau_principal,
+            };
+            Some(self.tangent_from(f, &(fp_inv * fp_inv.transpose()), &principal, &kirchhoff, &f_inv_t, shear, kappa))
+        } else {
+            None
+        };
+        let update = Update {
             first_piola: kirchhoff * f_inv_t,
             cauchy: kirchhoff / j,
             state: new_state,
@@ -338,63 +386,33 @@ impl J2Thermoviscoplastic {
             dissipated_energy: dissipated,
             plastic_power: dissipated / step,
             wave_speed: (p_wave.max(f64::MIN_POSITIVE) / (self.p.density / j)).sqrt(),
-        })
-    }
-}
-
-impl Material for J2Thermoviscoplastic {
-    fn density(&self) -> f64 {
-        self.p.density
-    }
-
-    fn update(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<Update, MaterialError> {
-        self.update_with(f, state, step)
-    }
-
-    /// Closed-form consistent tangent. With `b = F C_p^{-1} F^T = sum x_i n_i n_i^T`,
-    /// `e_i = ln(x_i)/2` and the algorithmic moduli `D_ij = d tau_i / d e_j` of the return,
-    /// `D = 2 mu I_dev + kappa 1 1^T` (elastic) or
-    /// `D = 2 mu I_dev - 6 mu^2/(3 mu + g') N N^T - sqrt(6) mu d (I_dev - N N^T)/|dev e^tr| + kappa 1 1^T`
-    /// (plastic, `g' = dg/dd`); then in the principal frame `d tau_ii = sum_j D_ij db_jj/(2 x_j)`,
-    /// `d tau_ij = (tau_i - tau_j)/(x_i - x_j) db_ij` (its limit `(D_ii - D_ij)/(2 x_i)` for
-    /// equal `x`), and `dP = d tau F^{-T} - tau F^{-T} dF^T F^{-T}`.
-    fn tangent(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<crate::Tangent, MaterialError> {
-        let j = jacobian(f)?;
-        let temperature = state.temperature;
-        let (shear, bulk) = self.moduli(temperature);
-        let fp_inv = state.plastic_deformation.try_inverse().ok_or(MaterialError::Inadmissible { determinant: 0.0 })?;
-        let cp_inv = fp_inv * fp_inv.transpose();
-        let b = f * cp_inv * f.transpose();
-        let eig = SymmetricEigen::new(b);
-        let (x, q) = (eig.eigenvalues, eig.eigenvectors);
-        let e_trial = x.map(|xi| 0.5 * xi.max(f64::MIN_POSITIVE).ln());
-        let theta = e_trial.sum();
-        let dev_trial = e_trial.map(|e| e - theta / 3.0);
-        let dev_norm = dev_trial.norm();
-        let q_trial = 1.5f64.sqrt() * 2.0 * shear * dev_norm;
-        let ret = self.radial_return(q_trial, shear, state.plastic_strain, step, temperature)?;
-        let thermal_energy = self.p.density * self.p.specific_heat * (temperature - self.p.reference_temperature);
-        let (tau_vol, kappa) = match &self.p.eos {
-            Some(eos) => {
-                let p = eos.pressure(self.p.density, j, thermal_energy);
-                (-p * j, -j * (p + j * eos.pressure_slope(self.p.density, j)))
-            }
-            None => (bulk * theta, bulk),
         };
+        Ok((update, tangent))
+    }
+
+    /// The consistent tangent from the principal quantities of an update.
+    #[allow(clippy::too_many_arguments)]
+    fn tangent_from(
+        &self,
+        f: &Matrix3<f64>,
+        cp_inv: &Matrix3<f64>,
+        pr: &Principal,
+        tau: &Matrix3<f64>,
+        f_inv_t: &Matrix3<f64>,
+        shear: f64,
+        kappa: f64,
+    ) -> crate::Tangent {
+        let (x, q) = (pr.stretches_squared, pr.directions);
+        let dev_norm = pr.dev_trial.norm();
         let ones = Matrix3::from_element(1.0);
         let dev_projector = Matrix3::identity() - ones / 3.0;
         let mut moduli = dev_projector * (2.0 * shear) + ones * kappa;
-        let direction = if dev_norm > 0.0 { dev_trial / dev_norm } else { Vector3::zeros() };
-        if ret.increment > 0.0 {
-            let (_, slope) = self.flow_stress(state.plastic_strain, ret.increment, step, temperature);
+        if pr.increment > 0.0 {
+            let direction = pr.dev_trial / dev_norm;
             let nn = direction * direction.transpose();
-            moduli -= nn * (6.0 * shear * shear / (3.0 * shear + slope));
-            moduli -= (dev_projector - nn) * (6.0f64.sqrt() * shear * ret.increment / dev_norm);
+            moduli -= nn * (6.0 * shear * shear / (3.0 * shear + pr.slope));
+            moduli -= (dev_projector - nn) * (6.0f64.sqrt() * shear * pr.increment / dev_norm);
         }
-        let dev_e = dev_trial - direction * (1.5f64.sqrt() * ret.increment);
-        let tau_principal = dev_e * (2.0 * shear) + Vector3::repeat(tau_vol);
-        let tau = from_principal(&tau_principal, &q);
-        let f_inv_t = f.try_inverse().ok_or(MaterialError::Inadmissible { determinant: j })?.transpose();
         let a = cp_inv * f.transpose();
         let scale = x.max();
         let mut shear_coefficient = Matrix3::zeros();
@@ -402,7 +420,7 @@ impl Material for J2Thermoviscoplastic {
             for k in 0..3 {
                 if i != k {
                     shear_coefficient[(i, k)] = if (x[i] - x[k]).abs() > 1e-10 * scale {
-                        (tau_principal[i] - tau_principal[k]) / (x[i] - x[k])
+                        (pr.tau[i] - pr.tau[k]) / (x[i] - x[k])
                     } else {
                         (moduli[(i, i)] - moduli[(i, k)]) / (2.0 * x[i])
                     };
@@ -427,7 +445,38 @@ impl Material for J2Thermoviscoplastic {
             let dp = q * dtau * q.transpose() * f_inv_t - tau * f_inv_t * df.transpose() * f_inv_t;
             tangent.column_mut(column).copy_from_slice(dp.as_slice());
         }
-        Ok(tangent)
+        tangent
+    }
+}
+
+impl Material for J2Thermoviscoplastic {
+    fn density(&self) -> f64 {
+        self.p.density
+    }
+
+    fn update(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<Update, MaterialError> {
+        Ok(self.update_with(f, state, step, false)?.0)
+    }
+
+    /// Closed-form consistent tangent. With `b = F C_p^{-1} F^T = sum x_i n_i n_i^T`,
+    /// `e_i = ln(x_i)/2` and the algorithmic moduli `D_ij = d tau_i / d e_j` of the return,
+    /// `D = 2 mu I_dev + kappa 1 1^T` (elastic) or
+    /// `D = 2 mu I_dev - 6 mu^2/(3 mu + g') N N^T - sqrt(6) mu d (I_dev - N N^T)/|dev e^tr| + kappa 1 1^T`
+    /// (plastic, `g' = dg/dd`); then in the principal frame `d tau_ii = sum_j D_ij db_jj/(2 x_j)`,
+    /// `d tau_ij = (tau_i - tau_j)/(x_i - x_j) db_ij` (its limit `(D_ii - D_ij)/(2 x_i)` for
+    /// equal `x`), and `dP = d tau F^{-T} - tau F^{-T} dF^T F^{-T}`.
+    fn tangent(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<crate::Tangent, MaterialError> {
+        Ok(self.update_with(f, state, step, true)?.1.expect("requested"))
+    }
+
+    fn update_with_tangent(
+        &self,
+        f: &Matrix3<f64>,
+        state: &InternalState,
+        step: f64,
+    ) -> Result<(Update, crate::Tangent), MaterialError> {
+        let (u, t) = self.update_with(f, state, step, true)?;
+        Ok((u, t.expect("requested")))
     }
 
     fn reference_wave_speed(&self, temperature: f64) -> f64 {

@@ -110,4 +110,14 @@ pub trait Material: Send + Sync + std::fmt::Debug {
         }
         Ok(tangent)
     }
+
+    /// Update and tangent together (models that share work between them override this).
+    fn update_with_tangent(
+        &self,
+        deformation_gradient: &Matrix3<f64>,
+        state: &InternalState,
+        step: f64,
+    ) -> Result<(Update, Tangent), MaterialError> {
+        Ok((self.update(deformation_gradient, state, step)?, self.tangent(deformation_gradient, state, step)?))
+    }
 }

@@ -166,8 +166,11 @@ fn stress_is_the_derivative_of_the_incremental_energy() {
                     let pc = u.first_piola.as_slice()[c];
                     assert!((pc - d).abs() <= 1e-6 * u.first_piola.norm() + 1e-3, "component {c}: P {pc} vs dW/dF {d}");
                 }
-                // The tangent against differences of the stress.
+                // The tangent against differences of the stress (and the combined call agrees).
                 let t = m.tangent(f, s, h).unwrap();
+                let (u2, t2) = m.update_with_tangent(f, s, h).unwrap();
+                assert_eq!(t, t2);
+                assert_eq!(u.first_piola, u2.first_piola);
                 let eps = 1e-6;
                 for c in 0..9 {
                     let (mut fp, mut fm) = (*f, *f);
