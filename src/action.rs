@@ -203,12 +203,18 @@ impl ShapeFunctions {
                 buffer
             })
             .collect();
+        // Combine in parallel over blocks of nodes; within a node, chunks are added in order.
+        const BLOCK: usize = 4096;
         let mut out = vec![T::zero(); n_nodes];
-        for (chunk, buffer) in h.chunks.iter().zip(&partial) {
-            for (o, b) in out[chunk.nodes.clone()].iter_mut().zip(buffer) {
-                *o += *b;
+        out.par_chunks_mut(BLOCK).enumerate().for_each(|(block, slice)| {
+            let (start, end) = (block * BLOCK, block * BLOCK + slice.len());
+            for (chunk, buffer) in h.chunks.iter().zip(&partial) {
+                let (lo, hi) = (chunk.nodes.start.max(start), chunk.nodes.end.min(end));
+                for a in lo..hi {
+                    slice[a - start] += buffer[a - chunk.nodes.start];
+                }
             }
-        }
+        });
         out
     }
 

@@ -254,10 +254,10 @@ impl Neighbourhoods {
             }
             pair_node.extend(nodes);
         }
-        let mut pair_point = Vec::with_capacity(pair_node.len());
-        for p in 0..n_points {
-            pair_point.extend(std::iter::repeat_n(p as u32, (point_offsets[p + 1] - point_offsets[p]) as usize));
-        }
+        let pair_point: Vec<u32> = (0..n_points)
+            .into_par_iter()
+            .flat_map_iter(|p| std::iter::repeat_n(p as u32, (point_offsets[p + 1] - point_offsets[p]) as usize))
+            .collect();
         let chunks = (0..n_points.div_ceil(SCATTER_CHUNK))
             .map(|c| {
                 let points = c * SCATTER_CHUNK..((c + 1) * SCATTER_CHUNK).min(n_points);

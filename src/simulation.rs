@@ -495,10 +495,13 @@ impl Simulation {
         // momentum exactly (linear reproduction), and by Jensen's inequality no more kinetic
         // energy than the material points carry.
         let momentum: Vec<Vector3<f64>> =
-            self.points.mass.iter().zip(&self.points.velocity).map(|(m, v)| v * *m).collect();
+            self.points.mass.par_iter().zip(&self.points.velocity).map(|(m, v)| v * *m).collect();
         let nodal = self.shape.gather_vector(&momentum, n);
-        let mut average: Vec<Vector3<f64>> =
-            nodal.iter().zip(&self.nodes.mass).map(|(p, m)| if *m > 0.0 { p / *m } else { Vector3::zeros() }).collect();
+        let mut average: Vec<Vector3<f64>> = nodal
+            .par_iter()
+            .zip(&self.nodes.mass)
+            .map(|(p, m)| if *m > 0.0 { p / *m } else { Vector3::zeros() })
+            .collect();
         self.constraints.apply(&mut average);
         let iterations = match self.settings.velocity_transfer {
             VelocityTransfer::Pic | VelocityTransfer::Flip => {
@@ -536,7 +539,8 @@ impl Simulation {
                     ((-b + disc.sqrt()) / (2.0 * c)).clamp(0.0, 1.0)
                 };
                 self.last_transfer_blend = theta;
-                self.nodes.velocity = (0..n).map(|a| average[a] + (v[a] - average[a]) * theta).collect();
+                self.nodes.velocity =
+                    (0..n).into_par_iter().map(|a| average[a] + (v[a] - average[a]) * theta).collect();
                 it
             }
         };

@@ -427,22 +427,31 @@ impl J2Thermoviscoplastic {
                 }
             }
         }
+        // Column (k, L) is dF = e_k e_L^T: then Q^T (dF A + A^T dF^T) Q = u v^T + v u^T with
+        // u = Q^T e_k, v = Q^T A^T e_L, and tau F^-T dF^T F^-T = (tau F^-T e_L)(F^-1 e_k)^T.
+        let qt_a_t = q.transpose() * a.transpose();
+        let qt_f_inv_t = q.transpose() * f_inv_t;
+        let tau_f_inv_t = tau * f_inv_t;
+        let f_inv = f_inv_t.transpose();
         let mut tangent = crate::Tangent::zeros();
         for column in 0..9 {
-            let mut df = Matrix3::zeros();
-            df.as_mut_slice()[column] = 1.0;
-            let dfa = df * a;
-            let db = q.transpose() * (dfa + dfa.transpose()) * q;
+            let (k, l) = (column % 3, column / 3);
+            let u = q.row(k).transpose();
+            let v = qt_a_t.column(l);
             let mut dtau = Matrix3::zeros();
             for i in 0..3 {
-                dtau[(i, i)] = (0..3).map(|k| moduli[(i, k)] * db[(k, k)] / (2.0 * x[k])).sum();
-                for k in 0..3 {
-                    if i != k {
-                        dtau[(i, k)] = shear_coefficient[(i, k)] * db[(i, k)];
+                let mut diagonal = 0.0;
+                for m in 0..3 {
+                    diagonal += moduli[(i, m)] * (2.0 * u[m] * v[m]) / (2.0 * x[m]);
+                }
+                dtau[(i, i)] = diagonal;
+                for m in 0..3 {
+                    if i != m {
+                        dtau[(i, m)] = shear_coefficient[(i, m)] * (u[i] * v[m] + v[i] * u[m]);
                     }
                 }
             }
-            let dp = q * dtau * q.transpose() * f_inv_t - tau * f_inv_t * df.transpose() * f_inv_t;
+            let dp = q * (dtau * qt_f_inv_t) - tau_f_inv_t.column(l) * f_inv.column(k).transpose();
             tangent.column_mut(column).copy_from_slice(dp.as_slice());
         }
         tangent
