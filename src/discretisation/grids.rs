@@ -52,38 +52,7 @@ pub fn graded_coordinates(half_width: f64, spacing: f64, fine_radius: f64, coars
     coords
 }
 
-/// Gauss-Legendre points and weights on [-1, 1] (Newton on the Legendre polynomial).
-fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
-    let mut points = vec![0.0; n];
-    let mut weights = vec![0.0; n];
-    for i in 0..n {
-        let mut x = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
-        for _ in 0..100 {
-            let (mut p0, mut p1) = (1.0, x);
-            for k in 2..=n {
-                let p2 = ((2 * k - 1) as f64 * x * p1 - (k - 1) as f64 * p0) / k as f64;
-                p0 = p1;
-                p1 = p2;
-            }
-            let dp = n as f64 * (x * p1 - p0) / (x * x - 1.0);
-            let dx = p1 / dp;
-            x -= dx;
-            if dx.abs() < 1e-16 {
-                let (mut q0, mut q1) = (1.0, x);
-                for k in 2..=n {
-                    let q2 = ((2 * k - 1) as f64 * x * q1 - (k - 1) as f64 * q0) / k as f64;
-                    q0 = q1;
-                    q1 = q2;
-                }
-                let dq = n as f64 * (x * q1 - q0) / (x * x - 1.0);
-                weights[i] = 2.0 / ((1.0 - x * x) * dq * dq);
-                break;
-            }
-        }
-        points[i] = x;
-    }
-    (points, weights)
-}
+use variational::kinematics::gauss_legendre;
 
 /// Kuhn split of a hexahedron (local vertex numbering `i + 2j + 4k`) into six tetrahedra
 /// sharing the diagonal 0-7.
