@@ -23,7 +23,7 @@
 use crate::error::require_positive;
 use crate::kinematics::{from_principal, jacobian};
 use crate::{InternalState, Material, MaterialError, Update};
-use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
 /// 8-point Gauss-Legendre points and weights on [-1, 1].
 static GAUSS_8: std::sync::LazyLock<(Vec<f64>, Vec<f64>)> =
@@ -127,6 +127,35 @@ pub struct J2Thermoviscoplastic {
     pub route: UpdateRoute,
 }
 
+/// `g(d) = Y(T) (1 + (eps_p + d)/eps_p0)^(1/n) (1 + d/(h epsdot_0))^(1/m)` for one update.
+#[derive(Clone, Copy, Debug)]
+pub struct FlowLaw {
+    softened_yield: f64,
+    plastic_strain: f64,
+    reference_plastic_strain: f64,
+    inverse_n: f64,
+    inverse_m: f64,
+    inverse_reference_increment: f64,
+}
+
+impl FlowLaw {
+    /// `sigma_c(eps_p + d)` (no rate factor).
+    pub fn hardening(&self, increment: f64) -> f64 {
+        self.softened_yield
+            * (1.0 + (self.plastic_strain + increment) / self.reference_plastic_strain).powf(self.inverse_n)
+    }
+
+    /// `(g(d), g'(d))`.
+    pub fn stress(&self, increment: f64) -> (f64, f64) {
+        let sc = self.hardening(increment);
+        let dsc = sc * self.inverse_n / (self.reference_plastic_strain + self.plastic_strain + increment);
+        let rate = 1.0 + increment * self.inverse_reference_increment;
+        let factor = rate.powf(self.inverse_m);
+        let dfactor = factor * self.inverse_m * self.inverse_reference_increment / rate;
+        (sc * factor, dsc * factor + sc * dfactor)
+    }
+}
+
 /// Principal quantities of an update that its tangent needs.
 struct Principal {
     /// Eigenvalues `x_i` of the trial `b^e` and their directions (columns).
@@ -215,13 +244,20 @@ impl J2Thermoviscoplastic {
     /// Flow stress `g = sigma_c(eps_p, T) (1 + epsdot/epsdot_0)^(1/m)` and `dg/d(increment)` at
     /// increment `d` over the step `h` (`eps_p + d`, rate `d/h`).
     pub fn flow_stress(&self, plastic_strain: f64, increment: f64, step: f64, temperature: f64) -> (f64, f64) {
+        self.flow_law(plastic_strain, step, temperature).stress(increment)
+    }
+
+    /// The flow law of one update (state, step and temperature fixed), its constants hoisted.
+    pub fn flow_law(&self, plastic_strain: f64, step: f64, temperature: f64) -> FlowLaw {
         let p = &self.p;
-        let sc = self.hardening_stress(plastic_strain + increment, temperature);
-        let dsc = sc / (p.hardening_exponent * (p.reference_plastic_strain + plastic_strain + increment));
-        let rate = increment / (step * p.reference_strain_rate);
-        let factor = (1.0 + rate).powf(1.0 / p.rate_sensitivity_exponent);
-        let dfactor = factor / (p.rate_sensitivity_exponent * (1.0 + rate) * step * p.reference_strain_rate);
-        (sc * factor, dsc * factor + sc * dfactor)
+        FlowLaw {
+            softened_yield: p.yield_stress * self.homologous_factor(temperature).powf(p.thermal_softening_exponent),
+            plastic_strain,
+            reference_plastic_strain: p.reference_plastic_strain,
+            inverse_n: 1.0 / p.hardening_exponent,
+            inverse_m: 1.0 / p.rate_sensitivity_exponent,
+            inverse_reference_increment: 1.0 / (step * p.reference_strain_rate),
+        }
     }
 
     /// Work dissipated by the increment: `int_0^d g(eps_p + s, s/h) ds`. Both power laws
@@ -233,16 +269,12 @@ impl J2Thermoviscoplastic {
             return 0.0;
         }
         let (points, weights) = &*GAUSS_8;
+        let law = self.flow_law(plastic_strain, step, temperature);
         let mut sum = 0.0;
         for (x, w) in points.iter().zip(weights) {
             let u = 0.5 * (1.0 + x);
             let u3 = u * u * u;
-            sum += 0.5
-                * w
-                * 4.0
-                * u3
-                * increment
-                * self.flow_stress(plastic_strain, increment * u3 * u, step, temperature).0;
+            sum += 0.5 * w * 4.0 * u3 * increment * law.stress(increment * u3 * u).0;
         }
         sum
     }
@@ -257,12 +289,13 @@ impl J2Thermoviscoplastic {
         step: f64,
         temperature: f64,
     ) -> Result<Return, MaterialError> {
-        let yield_now = self.hardening_stress(plastic_strain, temperature);
+        let law = self.flow_law(plastic_strain, step, temperature);
+        let yield_now = law.hardening(0.0);
         if trial <= yield_now || shear <= 0.0 {
             return Ok(Return { increment: 0.0, flow_stress: trial, iterations: 0 });
         }
         let residual = |d: f64| {
-            let (g, dg) = self.flow_stress(plastic_strain, d, step, temperature);
+            let (g, dg) = law.stress(d);
             (trial - 3.0 * shear * d - g, -3.0 * shear - dg)
         };
         let (mut lo, mut hi) = (0.0, trial / (3.0 * shear));
@@ -292,9 +325,8 @@ impl J2Thermoviscoplastic {
     fn trial(&self, f: &Matrix3<f64>, state: &InternalState) -> Result<(Vector3<f64>, Matrix3<f64>), MaterialError> {
         let fp_inv = state.plastic_deformation.try_inverse().ok_or(MaterialError::Inadmissible { determinant: 0.0 })?;
         let fe = f * fp_inv;
-        let be = fe * fe.transpose();
-        let eig = SymmetricEigen::new(be);
-        Ok((eig.eigenvalues.map(|l2| 0.5 * l2.max(f64::MIN_POSITIVE).ln()), eig.eigenvectors))
+        let (x, directions) = crate::kinematics::symmetric_eigen3(&(fe * fe.transpose()));
+        Ok((x.map(|l2| 0.5 * l2.max(f64::MIN_POSITIVE).ln()), directions))
     }
 
     /// The update with the Newton or Clarabel route for the plastic increment, and on request

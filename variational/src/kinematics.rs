@@ -57,3 +57,80 @@ pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
     }
     (points, weights)
 }
+
+/// Eigen-decomposition of a symmetric 3x3 matrix by cyclic Jacobi rotations: eigenvalues and
+/// orthonormal eigenvectors (columns), `a = Q diag(l) Q^T` to round-off. Robust for repeated
+/// eigenvalues (where closed forms lose their eigenvectors) and several times faster than a
+/// general-size iterative solver for this size.
+pub fn symmetric_eigen3(a: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
+    let mut m = *a;
+    let mut q = Matrix3::identity();
+    let scale = m.norm().max(f64::MIN_POSITIVE);
+    for _sweep in 0..12 {
+        let off = m[(0, 1)].powi(2) + m[(0, 2)].powi(2) + m[(1, 2)].powi(2);
+        if off <= (1e-17 * scale).powi(2) {
+            break;
+        }
+        for (p, r) in [(0usize, 1usize), (0, 2), (1, 2)] {
+            let apr = m[(p, r)];
+            if apr == 0.0 {
+                continue;
+            }
+            // Rotation angle annihilating m[p][r] (Numerical Recipes' stable form).
+            let theta = (m[(r, r)] - m[(p, p)]) / (2.0 * apr);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let t = if theta == 0.0 { 1.0 } else { t };
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            // m <- J^T m J with J the rotation in the (p, r) plane.
+            for k in 0..3 {
+                let (mkp, mkr) = (m[(k, p)], m[(k, r)]);
+                m[(k, p)] = c * mkp - s * mkr;
+                m[(k, r)] = s * mkp + c * mkr;
+            }
+            for k in 0..3 {
+                let (mpk, mrk) = (m[(p, k)], m[(r, k)]);
+                m[(p, k)] = c * mpk - s * mrk;
+                m[(r, k)] = s * mpk + c * mrk;
+            }
+            for k in 0..3 {
+                let (qkp, qkr) = (q[(k, p)], q[(k, r)]);
+                q[(k, p)] = c * qkp - s * qkr;
+                q[(k, r)] = s * qkp + c * qkr;
+            }
+        }
+    }
+    (Vector3::new(m[(0, 0)], m[(1, 1)], m[(2, 2)]), q)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::symmetric_eigen3;
+    use nalgebra::{Matrix3, Vector3};
+
+    #[test]
+    fn jacobi_eigen_reconstructs_and_is_orthonormal() {
+        let mut seed = 7u64;
+        let mut rand = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut cases: Vec<Matrix3<f64>> = (0..200)
+            .map(|_| {
+                let f = Matrix3::from_fn(|_, _| rand()) + Matrix3::identity();
+                f * f.transpose()
+            })
+            .collect();
+        // Repeated and nearly repeated eigenvalues.
+        cases.push(Matrix3::identity());
+        cases.push(Matrix3::from_diagonal(&Vector3::new(2.0, 2.0, 1.0)));
+        let r = nalgebra::Rotation3::from_euler_angles(0.3, -0.7, 1.1).into_inner();
+        cases.push(r * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0 + 1e-12, 3.0)) * r.transpose());
+        for a in cases {
+            let (l, q) = symmetric_eigen3(&a);
+            let back = q * Matrix3::from_diagonal(&l) * q.transpose();
+            assert!((back - a).norm() <= 1e-14 * a.norm(), "{:e}", (back - a).norm() / a.norm());
+            assert!((q.transpose() * q - Matrix3::identity()).norm() < 1e-14);
+        }
+    }
+}
