@@ -1,34 +1,25 @@
-//! The J2 thermo-viscoplastic update of the campaign's aluminium at a plastic state: per call,
+//! The J2 thermo-viscoplastic update of the campaign's aluminium (without EOS, as METHOD's
+//! table) at a plastic state: per call,
 //! Newton route, with the tangent, and the Clarabel route.
 //! Run: `cargo bench --bench materials -- --noplot`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Matrix3;
 use std::hint::black_box;
-use variational::{InternalState, J2Parameters, J2Thermoviscoplastic, Material, UpdateRoute};
+use variational::{InternalState, J2Thermoviscoplastic, Material, UpdateRoute};
 
-fn aluminium() -> J2Parameters {
-    J2Parameters {
-        density: 2700.0,
-        youngs_modulus: 69e9,
-        poisson_ratio: 0.33,
-        yield_stress: 276e6,
-        reference_plastic_strain: 0.001,
-        hardening_exponent: 13.5,
-        reference_strain_rate: 1000.0,
-        rate_sensitivity_exponent: 11.5,
-        specific_heat: 896.0,
-        reference_temperature: 298.0,
-        melting_temperature: 853.0,
-        thermal_softening_exponent: 0.5,
-        taylor_quinney: 0.9,
-        eos: None,
-    }
+/// The campaign's Al 6061-T6 card, as the case file states it.
+fn aluminium() -> J2Thermoviscoplastic {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/materials/campaign-materials.toml");
+    let loaded = otm_var::case::LoadedCase::load(&path, None, &[]).unwrap();
+    let mut card = loaded.case.materials.iter().find(|m| m.name == "al6061-t6").unwrap().clone();
+    card.eos = None;
+    otm_var::materials::j2(&card).unwrap()
 }
 
 fn j2(c: &mut Criterion) {
-    let newton = J2Thermoviscoplastic::new(aluminium(), UpdateRoute::Newton).unwrap();
-    let clarabel = J2Thermoviscoplastic::new(aluminium(), UpdateRoute::Clarabel).unwrap();
+    let newton = aluminium();
+    let clarabel = J2Thermoviscoplastic::new(newton.p, UpdateRoute::Clarabel).unwrap();
     let mut state = InternalState::virgin(298.0);
     state.plastic_strain = 0.1;
     let f = Matrix3::new(1.01, 0.02, 0.0, 0.005, 0.995, 0.0, 0.0, 0.0, 0.996);
