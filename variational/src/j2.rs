@@ -26,6 +26,13 @@ use crate::{InternalState, Material, MaterialError, Update};
 use nalgebra::{Matrix3, Vector3};
 
 /// 8-point Gauss-Legendre points and weights on [-1, 1].
+static GAUSS_4: std::sync::LazyLock<(Vec<f64>, Vec<f64>)> =
+    std::sync::LazyLock::new(|| crate::kinematics::gauss_legendre(4));
+
+/// The dissipation integral takes its 4-point closed-form-rate rule when
+/// `eps_p + eps_p0 > SMOOTH_HARDENING_RATIO * increment` (hardening smooth over the increment).
+const SMOOTH_HARDENING_RATIO: f64 = 10.0;
+
 static GAUSS_8: std::sync::LazyLock<(Vec<f64>, Vec<f64>)> =
     std::sync::LazyLock::new(|| crate::kinematics::gauss_legendre(8));
 
@@ -176,6 +183,8 @@ pub struct Return {
     pub increment: f64,
     /// Flow stress at the converged increment (von Mises Kirchhoff stress after return).
     pub flow_stress: f64,
+    /// `dg/dd` at the converged increment (0 when elastic).
+    pub slope: f64,
     pub iterations: usize,
 }
 
@@ -268,8 +277,25 @@ impl J2Thermoviscoplastic {
         if increment <= 0.0 {
             return 0.0;
         }
-        let (points, weights) = &*GAUSS_8;
         let law = self.flow_law(plastic_strain, step, temperature);
+        if plastic_strain + self.p.reference_plastic_strain > SMOOTH_HARDENING_RATIO * increment {
+            // The hardening factor is smooth over the increment: integrate the rate factor in
+            // closed form through its potential Phi(s) = int_0^s (1 + r/a)^(1/m) dr
+            // = a/k ((1 + s/a)^k - 1), k = (m + 1)/m, and the hardening in t = Phi(s)/Phi(d)
+            // by 4-point Gauss-Legendre.
+            let a = 1.0 / law.inverse_reference_increment;
+            let k = 1.0 + law.inverse_m;
+            let phi = a / k * ((1.0 + increment / a).powf(k) - 1.0);
+            let (points, weights) = &*GAUSS_4;
+            let mut mean = 0.0;
+            for (x, w) in points.iter().zip(weights) {
+                let t = 0.5 * (1.0 + x);
+                let s = a * ((1.0 + t * phi * k / a).powf(1.0 / k) - 1.0);
+                mean += 0.5 * w * law.hardening(s);
+            }
+            return phi * mean;
+        }
+        let (points, weights) = &*GAUSS_8;
         let mut sum = 0.0;
         for (x, w) in points.iter().zip(weights) {
             let u = 0.5 * (1.0 + x);
@@ -292,7 +318,7 @@ impl J2Thermoviscoplastic {
         let law = self.flow_law(plastic_strain, step, temperature);
         let yield_now = law.hardening(0.0);
         if trial <= yield_now || shear <= 0.0 {
-            return Ok(Return { increment: 0.0, flow_stress: trial, iterations: 0 });
+            return Ok(Return { increment: 0.0, flow_stress: trial, slope: 0.0, iterations: 0 });
         }
         let residual = |d: f64| {
             let (g, dg) = law.stress(d);
@@ -311,7 +337,7 @@ impl J2Thermoviscoplastic {
             let scale = trial.abs().max(f64::MIN_POSITIVE);
             if r.abs() <= 1e-13 * scale || hi - lo <= 1e-15 * (hi.abs() + 1e-300) {
                 let flow = trial - 3.0 * shear * d;
-                return Ok(Return { increment: d, flow_stress: flow, iterations: iteration });
+                return Ok(Return { increment: d, flow_stress: flow, slope: -dr - 3.0 * shear, iterations: iteration });
             }
             let newton = d - r / dr;
             d = if newton > lo && newton < hi && newton.is_finite() { newton } else { 0.5 * (lo + hi) };
@@ -346,13 +372,15 @@ impl J2Thermoviscoplastic {
         let dev_trial = e_trial.map(|e| e - theta / 3.0);
         let dev_norm = dev_trial.norm();
         let q_trial = (1.5f64).sqrt() * 2.0 * shear * dev_norm;
-        let increment = match self.route {
+        let (increment, newton_slope) = match self.route {
             UpdateRoute::Newton => {
-                self.radial_return(q_trial, shear, state.plastic_strain, step, temperature)?.increment
+                let r = self.radial_return(q_trial, shear, state.plastic_strain, step, temperature)?;
+                (r.increment, Some(r.slope))
             }
-            UpdateRoute::Clarabel => {
-                crate::conic::plastic_increment(self, &dev_trial, shear, state.plastic_strain, step, temperature)?
-            }
+            UpdateRoute::Clarabel => (
+                crate::conic::plastic_increment(self, &dev_trial, shear, state.plastic_strain, step, temperature)?,
+                None,
+            ),
         };
         // Return along the flow direction N = dev e / |dev e| (sqrt(3/2) d of log strain).
         let direction = if dev_norm > 0.0 { dev_trial / dev_norm } else { Vector3::zeros() };
@@ -391,10 +419,10 @@ impl J2Thermoviscoplastic {
                 }
                 None => bulk,
             };
-            let slope = if increment > 0.0 {
-                self.flow_stress(state.plastic_strain, increment, step, temperature).1
-            } else {
-                0.0
+            let slope = match newton_slope {
+                _ if increment <= 0.0 => 0.0,
+                Some(slope) => slope,
+                None => self.flow_stress(state.plastic_strain, increment, step, temperature).1,
             };
             let fp_inv =
                 state.plastic_deformation.try_inverse().ok_or(MaterialError::Inadmissible { determinant: 0.0 })?;

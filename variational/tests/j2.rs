@@ -297,3 +297,38 @@ fn newton_and_clarabel_routes_agree() {
         assert!(plastic > 10, "the states must be plastic");
     }
 }
+
+#[test]
+fn dissipation_integral_is_accurate() {
+    // Reference: composite 8-point Gauss on geometrically graded subintervals of [0, d].
+    let reference = |m: &J2Thermoviscoplastic, ep: f64, d: f64, h: f64, t: f64| {
+        let (x, w) = variational::kinematics::gauss_legendre(8);
+        let mut edges = vec![0.0];
+        edges.extend((0..60).rev().map(|k| d * 0.7f64.powi(k)));
+        let mut sum = 0.0;
+        for pair in edges.windows(2) {
+            let (lo, hi) = (pair[0], pair[1]);
+            for (xi, wi) in x.iter().zip(&w) {
+                let s = lo + 0.5 * (hi - lo) * (1.0 + xi);
+                sum += 0.5 * (hi - lo) * wi * m.flow_stress(ep, s, h, t).0;
+            }
+        }
+        sum
+    };
+    for p in [aluminium(), steel()] {
+        let m = model(p);
+        for (ep, d, h) in [
+            (0.0, 1e-3, 1e-8),
+            (0.0, 2e-2, 1e-7),
+            (0.1, 8e-3, 1e-8),
+            (0.3, 1e-4, 1e-9),
+            (1.0, 5e-2, 1e-6),
+            (0.05, 4e-3, 1e-5),
+        ] {
+            let exact = reference(&m, ep, d, h, 350.0);
+            let got = m.dissipation(ep, d, h, 350.0);
+            eprintln!("eps_p {ep}, d {d}, h {h}: relative error {:e}", (got - exact) / exact);
+            assert!(((got - exact) / exact).abs() < 1e-6, "eps_p {ep}, d {d}, h {h}: {got} vs {exact}");
+        }
+    }
+}
