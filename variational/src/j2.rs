@@ -348,11 +348,18 @@ impl J2Thermoviscoplastic {
     }
 
     /// Elastic trial: principal log strains and directions of `F (F^p)^{-1}`.
-    fn trial(&self, f: &Matrix3<f64>, state: &InternalState) -> Result<(Vector3<f64>, Matrix3<f64>), MaterialError> {
+    /// Principal log strains, their directions and the eigenvalues of the trial
+    /// `b^e = F^e F^e^T`, `F^e = F (F^p)^{-1}`, and `(F^p)^{-1}`.
+    #[allow(clippy::type_complexity)]
+    fn trial(
+        &self,
+        f: &Matrix3<f64>,
+        state: &InternalState,
+    ) -> Result<(Vector3<f64>, Matrix3<f64>, Matrix3<f64>, Vector3<f64>), MaterialError> {
         let fp_inv = state.plastic_deformation.try_inverse().ok_or(MaterialError::Inadmissible { determinant: 0.0 })?;
         let fe = f * fp_inv;
         let (x, directions) = crate::kinematics::symmetric_eigen3(&(fe * fe.transpose()));
-        Ok((x.map(|l2| 0.5 * l2.max(f64::MIN_POSITIVE).ln()), directions))
+        Ok((x.map(|l2| 0.5 * l2.max(f64::MIN_POSITIVE).ln()), directions, fp_inv, x))
     }
 
     /// The update with the Newton or Clarabel route for the plastic increment, and on request
@@ -367,7 +374,7 @@ impl J2Thermoviscoplastic {
         let j = jacobian(f)?;
         let temperature = state.temperature;
         let (shear, bulk) = self.moduli(temperature);
-        let (e_trial, directions) = self.trial(f, state)?;
+        let (e_trial, directions, fp_inv, stretches_squared) = self.trial(f, state)?;
         let theta = e_trial.sum();
         let dev_trial = e_trial.map(|e| e - theta / 3.0);
         let dev_norm = dev_trial.norm();
@@ -424,16 +431,8 @@ impl J2Thermoviscoplastic {
                 Some(slope) => slope,
                 None => self.flow_stress(state.plastic_strain, increment, step, temperature).1,
             };
-            let fp_inv =
-                state.plastic_deformation.try_inverse().ok_or(MaterialError::Inadmissible { determinant: 0.0 })?;
-            let principal = Principal {
-                stretches_squared: e_trial.map(|e| (2.0 * e).exp()),
-                directions,
-                dev_trial,
-                increment,
-                slope,
-                tau: tau_principal,
-            };
+            let principal =
+                Principal { stretches_squared, directions, dev_trial, increment, slope, tau: tau_principal };
             Some(self.tangent_from(f, &(fp_inv * fp_inv.transpose()), &principal, &kirchhoff, &f_inv_t, shear, kappa))
         } else {
             None
