@@ -162,8 +162,6 @@ pub struct Neighbourhoods {
     /// order: a function of the positions alone, hence deterministic (not sorted: sorting
     /// cost a fifth of a rebuild).
     pub pair_node: Vec<u32>,
-    /// The material point of each pair.
-    pub pair_point: Vec<u32>,
     /// Fixed chunks of material points and the node range each touches.
     pub chunks: Vec<ScatterChunk>,
 }
@@ -254,10 +252,6 @@ impl Neighbourhoods {
             }
             pair_node.extend(nodes);
         }
-        let pair_point: Vec<u32> = (0..n_points)
-            .into_par_iter()
-            .flat_map_iter(|p| std::iter::repeat_n(p as u32, (point_offsets[p + 1] - point_offsets[p]) as usize))
-            .collect();
         let chunks = (0..n_points.div_ceil(SCATTER_CHUNK))
             .map(|c| {
                 let points = c * SCATTER_CHUNK..((c + 1) * SCATTER_CHUNK).min(n_points);
@@ -267,12 +261,17 @@ impl Neighbourhoods {
                 ScatterChunk { points, nodes: lo..hi }
             })
             .collect();
-        Self { point_offsets, pair_node, pair_point, chunks }
+        Self { point_offsets, pair_node, chunks }
     }
 
     /// Pair indices of material point `p`.
     pub fn pairs(&self, p: usize) -> std::ops::Range<usize> {
         self.point_offsets[p] as usize..self.point_offsets[p + 1] as usize
+    }
+
+    /// The material point that pair `k` belongs to.
+    pub fn point_of_pair(&self, k: usize) -> usize {
+        self.point_offsets.partition_point(|&o| o as usize <= k) - 1
     }
 
     /// Nodes of material point `p`.

@@ -416,7 +416,7 @@ impl Simulation {
         // Commit.
         if let Some(a) = next_position.iter().position(|x| !x.iter().all(|c| c.is_finite())) {
             let h = &self.shape.neighbourhoods;
-            let p = h.pair_node.iter().position(|&b| b as usize == a).map(|k| h.pair_point[k] as usize);
+            let p = h.pair_node.iter().position(|&b| b as usize == a).map(|k| h.point_of_pair(k));
             return Err(self.error(p, format!("node {a} has a non-finite position")));
         }
         self.nodes.position = next_position;
@@ -457,14 +457,13 @@ impl Simulation {
         self.timings.constitutive += t_constitutive - t_kinematics;
         self.timings.forces += t_forces - t_constitutive;
         if reconnect {
-            let before = self.diagnostics();
+            let (kinetic_before, momentum_before, angular_before) = self.nodal_kinetics();
             self.shape = self.build_shape_functions()?;
             lme_iterations = self.shape.newton_iterations;
             self.points.deformation_at_reconnection.clone_from(&self.points.deformation);
             self.nodes.mass = self.shape.gather_scalar(&self.points.mass, n);
             let t_shape = clock.elapsed().as_secs_f64();
-            projection_iterations =
-                self.transfer_velocities((before.momentum, before.angular_momentum), before.kinetic_energy);
+            projection_iterations = self.transfer_velocities((momentum_before, angular_before), kinetic_before);
             let t_transfer = clock.elapsed().as_secs_f64();
             self.update_forces_after_reconnection();
             self.timings.neighbourhoods += self.shape.search_seconds;
@@ -550,19 +549,28 @@ impl Simulation {
 
     /// Energies and momenta now (nodal kinetic energy and momenta: the integrator's own).
     pub fn diagnostics(&self) -> Diagnostics {
-        let (nodes, points) = (&self.nodes, &self.points);
+        let points = &self.points;
+        let (kinetic_energy, momentum, angular_momentum) = self.nodal_kinetics();
         Diagnostics {
-            kinetic_energy: deterministic_sum(nodes.len(), |a| 0.5 * nodes.mass[a] * nodes.velocity[a].norm_squared()),
+            kinetic_energy,
             internal_energy: deterministic_sum(points.len(), |p| points.reference_volume[p] * points.stored_energy[p]),
             dissipated_energy: deterministic_sum(points.len(), |p| {
                 points.reference_volume[p] * points.dissipated_energy[p]
             }),
             external_work: self.external_work,
-            momentum: deterministic_sum(nodes.len(), |a| nodes.velocity[a] * nodes.mass[a]),
-            angular_momentum: deterministic_sum(nodes.len(), |a| {
-                nodes.position[a].cross(&(nodes.velocity[a] * nodes.mass[a]))
-            }),
+            momentum,
+            angular_momentum,
         }
+    }
+
+    /// Nodal kinetic energy, linear momentum and angular momentum about the origin.
+    fn nodal_kinetics(&self) -> (f64, Vector3<f64>, Vector3<f64>) {
+        let nodes = &self.nodes;
+        (
+            deterministic_sum(nodes.len(), |a| 0.5 * nodes.mass[a] * nodes.velocity[a].norm_squared()),
+            deterministic_sum(nodes.len(), |a| nodes.velocity[a] * nodes.mass[a]),
+            deterministic_sum(nodes.len(), |a| nodes.position[a].cross(&(nodes.velocity[a] * nodes.mass[a]))),
+        )
     }
 
     /// Bytes held by the persistent arrays and the shape functions (capacity, not length).
@@ -602,7 +610,7 @@ impl Simulation {
                 + p.failed.capacity();
         let shape = self.shape.value.capacity() * 8
             + self.shape.gradient.capacity() * v3
-            + (h.point_offsets.capacity() + h.pair_node.capacity() + h.pair_point.capacity()) * 4;
+            + (h.point_offsets.capacity() + h.pair_node.capacity()) * 4;
         nodes + points + shape
     }
 

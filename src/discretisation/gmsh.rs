@@ -164,7 +164,7 @@ pub fn parse(text: &str, file: &str) -> Result<Cloud, DiscretisationError> {
                 cloud.node_positions.len() - 1
             });
         }
-        let volume = (v[1] - v[0]).cross(&(v[2] - v[0])).dot(&(v[3] - v[0])).abs() / 6.0;
+        let volume = super::grids::tetrahedron_volume(v);
         if !(volume > 0.0) {
             return Err(DiscretisationError::File {
                 file: file.into(),

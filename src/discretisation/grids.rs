@@ -59,7 +59,8 @@ use variational::kinematics::gauss_legendre;
 const KUHN_TETRAHEDRA: [[usize; 4]; 6] =
     [[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]];
 
-fn tetrahedron_volume(v: [Vector3<f64>; 4]) -> f64 {
+/// Volume of the tetrahedron with vertices `v`.
+pub(super) fn tetrahedron_volume(v: [Vector3<f64>; 4]) -> f64 {
     (v[1] - v[0]).cross(&(v[2] - v[0])).dot(&(v[3] - v[0])).abs() / 6.0
 }
 
