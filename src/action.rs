@@ -61,6 +61,9 @@ pub struct ShapeFunctions {
     pub gradient: Vec<Vector3<f64>>,
     /// Newton iterations summed over the material points.
     pub newton_iterations: usize,
+    /// Material points whose joint (two-body) neighbourhood had no max-ent solution and
+    /// that interpolate from their own body's nodes alone.
+    pub contact_fallbacks: usize,
     /// Wall time of the range search and of the LME evaluations (s).
     pub search_seconds: f64,
     pub lme_seconds: f64,
@@ -111,6 +114,42 @@ pub struct Connectivity<'a> {
     pub backend: SearchBackend,
 }
 
+/// Own-body nodes only: values, gradients, report and the local pair indices they belong to;
+/// `None` when the neighbourhood has no other body's nodes or the own nodes do not enclose
+/// the point either.
+type OwnBody = (Vec<f64>, Vec<Vector3<f64>>, crate::shape_functions::LmeReport, Vec<usize>);
+
+fn own_body_fallback(
+    c: &Connectivity,
+    neighbourhoods: &Neighbourhoods,
+    p: usize,
+    settings: &LmeSettings,
+    multiplier: &mut Vector3<f64>,
+) -> Option<OwnBody> {
+    let body = c.point_body[p];
+    let all = neighbourhoods.nodes_of(p);
+    let own_pairs: Vec<usize> = (0..all.len()).filter(|&k| c.node_body[all[k] as usize] == body).collect();
+    if own_pairs.len() == all.len() {
+        return None;
+    }
+    let nodes: Vec<Vector3<f64>> = own_pairs.iter().map(|&k| c.node_position[all[k] as usize]).collect();
+    let mut values = vec![0.0; nodes.len()];
+    let mut gradients = vec![Vector3::zeros(); nodes.len()];
+    *multiplier = Vector3::zeros();
+    let report = evaluate(
+        &c.point_position[p],
+        &nodes,
+        &c.point_spacing[p],
+        settings,
+        multiplier,
+        &mut values,
+        &mut gradients,
+        &mut LmeScratch::default(),
+    )
+    .ok()?;
+    Some((values, gradients, report, own_pairs))
+}
+
 impl ShapeFunctions {
     /// Reconnect: neighbourhoods by range search, then LME values and gradients at every
     /// material point (warm-started from and updating `multiplier`).
@@ -140,47 +179,85 @@ impl ShapeFunctions {
         let value_chunks = pair_chunks_mut(offsets, &mut value, CHUNK);
         let gradient_chunks = pair_chunks_mut(offsets, &mut gradient, CHUNK);
         let multiplier_chunks: Vec<&mut [Vector3<f64>]> = multiplier.chunks_mut(CHUNK).collect();
-        let results: Vec<Result<usize, ShapeFunctionFailure>> = value_chunks
+        let results: Vec<Result<(usize, usize), ShapeFunctionFailure>> = value_chunks
             .into_par_iter()
             .zip(gradient_chunks)
             .zip(multiplier_chunks)
             .map(|(((points, values), (_, gradients)), multipliers)| {
                 let mut scratch = LmeScratch::default();
                 let mut nodes = Vec::new();
-                let mut iterations = 0;
+                let (mut iterations, mut fallbacks) = (0, 0);
                 let base = offsets[points.start] as usize;
                 for (local, p) in points.clone().enumerate() {
                     let range = offsets[p] as usize - base..offsets[p + 1] as usize - base;
                     nodes.clear();
                     nodes.extend(neighbourhoods.nodes_of(p).iter().map(|&a| c.node_position[a as usize]));
-                    let report = evaluate(
+                    let first = evaluate(
                         &c.point_position[p],
                         &nodes,
                         &c.point_spacing[p],
                         settings,
                         &mut multipliers[local],
                         &mut values[range.clone()],
-                        &mut gradients[range],
+                        &mut gradients[range.clone()],
                         &mut scratch,
-                    )
-                    .map_err(|error| ShapeFunctionFailure { point: p, error })?;
+                    );
+                    let report = match first {
+                        Ok(report) => report,
+                        Err(error) => {
+                            // Adding another body's nodes only enlarges the convex hull, so
+                            // a joint neighbourhood fails where the own one would not only
+                            // numerically (nodes of two bodies nearly on top of each other make
+                            // the dual badly conditioned). Then the point interpolates from its
+                            // own body's nodes this step, the contact nodes get zero weight, and
+                            // it is counted; outside its own hull too, it is an error **(ours)**.
+                            let own = own_body_fallback(c, &neighbourhoods, p, settings, &mut multipliers[local]);
+                            let (own_values, own_gradients, report, own_pairs) =
+                                own.ok_or(ShapeFunctionFailure { point: p, error })?;
+                            values[range.clone()].fill(0.0);
+                            gradients[range.clone()].fill(Vector3::zeros());
+                            for ((k, v), g) in own_pairs.iter().zip(own_values).zip(own_gradients) {
+                                values[range.start + k] = v;
+                                gradients[range.start + k] = g;
+                            }
+                            fallbacks += 1;
+                            report
+                        }
+                    };
                     iterations += report.iterations;
                 }
-                Ok(iterations)
+                Ok((iterations, fallbacks))
             })
             .collect();
-        let mut newton_iterations = 0;
+        let (mut newton_iterations, mut contact_fallbacks) = (0, 0);
         for r in results {
-            newton_iterations += r?;
+            let (iterations, fallbacks) = r?;
+            newton_iterations += iterations;
+            contact_fallbacks += fallbacks;
         }
         Ok(Self {
             neighbourhoods,
             value,
             gradient,
             newton_iterations,
+            contact_fallbacks,
             search_seconds,
             lme_seconds: lme_start.elapsed().as_secs_f64(),
         })
+    }
+
+    /// Nodes in the neighbourhood of a material point of another body (contact nodes).
+    pub fn shared_nodes(&self, point_body: &[u32], node_body: &[u32], n_nodes: usize) -> Vec<bool> {
+        let h = &self.neighbourhoods;
+        let mut shared = vec![false; n_nodes];
+        for (p, body) in point_body.iter().enumerate().take(h.point_offsets.len() - 1) {
+            for &a in h.nodes_of(p) {
+                if node_body[a as usize] != *body {
+                    shared[a as usize] = true;
+                }
+            }
+        }
+        shared
     }
 
     /// `sum_p sum_{pairs k of p} contribution(p, k)` at every node: a deterministic scatter
@@ -331,28 +408,7 @@ impl ShapeFunctions {
         if constrain.is_some() {
             return iterations;
         }
-        let n = v.len();
-        let total_mass = deterministic_sum(n, |a| lumped_mass[a]);
-        if total_mass <= 0.0 {
-            return iterations;
-        }
-        let centre = deterministic_sum(n, |a| node_position[a] * lumped_mass[a]) / total_mass;
-        let dv = (target_p - deterministic_sum(n, |a| v[a] * lumped_mass[a])) / total_mass;
-        for x in v.iter_mut() {
-            *x += dv;
-        }
-        let l = deterministic_sum(n, |a| (node_position[a] - centre).cross(&(v[a] * lumped_mass[a])));
-        let target_l_centre = target_l - centre.cross(&target_p);
-        let inertia = deterministic_sum(n, |a| {
-            let r = node_position[a] - centre;
-            (Matrix3::identity() * r.norm_squared() - r * r.transpose()) * lumped_mass[a]
-        });
-        if let Some(inv) = inertia.try_inverse() {
-            let dw = inv * (target_l_centre - l);
-            for (x, xa) in v.iter_mut().zip(node_position) {
-                *x += dw.cross(&(xa - centre));
-            }
-        }
+        correct_momenta(node_position, lumped_mass, (target_p, target_l), v, None);
         iterations
     }
 
@@ -413,5 +469,45 @@ impl ShapeFunctions {
             p.par_iter_mut().zip(z.par_iter()).for_each(|(pa, za)| *pa = za + *pa * beta);
         }
         max_iterations
+    }
+}
+
+/// Add the rigid velocity field `dv + dw x (x_a - c)` to the nodes (those `free`, or all) that
+/// restores the lumped-mass momenta `(linear, angular about the origin)` to their targets
+/// exactly: the nodal field's momenta are then those of the material points'.
+pub fn correct_momenta(
+    node_position: &[Vector3<f64>],
+    lumped_mass: &[f64],
+    (target_p, target_l): (Vector3<f64>, Vector3<f64>),
+    v: &mut [Vector3<f64>],
+    free: Option<&[bool]>,
+) {
+    let n = v.len();
+    let is_free = |a: usize| free.is_none_or(|f| f[a]);
+    let free_mass = |a: usize| if is_free(a) { lumped_mass[a] } else { 0.0 };
+    let total_mass = deterministic_sum(n, free_mass);
+    if total_mass <= 0.0 {
+        return;
+    }
+    let centre = deterministic_sum(n, |a| node_position[a] * free_mass(a)) / total_mass;
+    let dv = (target_p - deterministic_sum(n, |a| v[a] * lumped_mass[a])) / total_mass;
+    for (a, x) in v.iter_mut().enumerate() {
+        if is_free(a) {
+            *x += dv;
+        }
+    }
+    let l = deterministic_sum(n, |a| (node_position[a] - centre).cross(&(v[a] * lumped_mass[a])));
+    let target_l_centre = target_l - centre.cross(&target_p);
+    let inertia = deterministic_sum(n, |a| {
+        let r = node_position[a] - centre;
+        (Matrix3::identity() * r.norm_squared() - r * r.transpose()) * free_mass(a)
+    });
+    if let Some(inv) = inertia.try_inverse() {
+        let dw = inv * (target_l_centre - l);
+        for (a, (x, xa)) in v.iter_mut().zip(node_position).enumerate() {
+            if is_free(a) {
+                *x += dw.cross(&(xa - centre));
+            }
+        }
     }
 }

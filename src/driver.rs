@@ -176,6 +176,7 @@ pub fn summary(sim: &Simulation, r: &RunResult) -> toml::Table {
         ("neighbourhoods", st.neighbourhoods),
         ("shape_functions", st.shape_functions),
         ("transfer", st.transfer),
+        ("fracture", st.fracture),
     ] {
         timings.insert(name.into(), seconds.into());
     }

@@ -3,7 +3,7 @@
 //! One module per concept of the method (see ARCHITECTURE.md): `discretisation` (nodes and
 //! material points), `neighbourhoods` (range search, both directions), `shape_functions`
 //! (local max-ent), `action` (the discrete action: step mapping, forces, transfers),
-//! `simulation` (state and the time step), `boundary`, `materials`, `driver` (the run loop),
+//! `simulation` (state and the time step), `boundary`, `fracture` (eigenerosion), `materials`, `driver` (the run loop),
 //! `case` (the input contract), `io` (files), `inspect` (research tools), `cli`.
 
 // `!(x > 0.0)` is how we reject NaN along with the out-of-range values: keep it.
@@ -15,6 +15,7 @@ pub mod case;
 pub mod cli;
 pub mod discretisation;
 pub mod driver;
+pub mod fracture;
 pub mod inspect;
 pub mod io;
 pub mod materials;

@@ -5,6 +5,7 @@ use crate::action::{deterministic_sum, Connectivity, Quadrature, ShapeFunctionFa
 use crate::boundary::Constraints;
 use crate::case::{CaseError, LoadedCase, Mode, TimeStepRule, VelocityTransfer};
 use crate::discretisation::{BodyRange, Discretisation};
+use crate::fracture::{fail_points, Eigenerosion};
 use crate::neighbourhoods::SearchBackend;
 use crate::shape_functions::LmeSettings;
 use crate::state::{MaterialPoints, Nodes};
@@ -42,6 +43,8 @@ pub struct Settings {
     pub backend: SearchBackend,
     pub end_time: f64,
     pub velocity_transfer: VelocityTransfer,
+    /// Eigenerosion (METHOD.md section 6), when the case has a fracture model.
+    pub fracture: Option<Eigenerosion>,
 }
 
 /// A numerical failure, located: step, time, body, material point and cause.
@@ -80,6 +83,10 @@ pub struct StepReport {
     pub projection_iterations: usize,
     pub energy_defect: f64,
     pub reconnected: bool,
+    /// Material points that failed in this step (eigenerosion).
+    pub failures: usize,
+    /// Material points interpolating from their own body only (see `ShapeFunctions`).
+    pub contact_fallbacks: usize,
 }
 
 /// Accumulated wall time per stage of the step (s), in the order of the recipe.
@@ -91,11 +98,19 @@ pub struct StageTimes {
     pub neighbourhoods: f64,
     pub shape_functions: f64,
     pub transfer: f64,
+    /// The eigenerosion failure check.
+    pub fracture: f64,
 }
 
 impl StageTimes {
     pub fn total(&self) -> f64 {
-        self.kinematics + self.constitutive + self.forces + self.neighbourhoods + self.shape_functions + self.transfer
+        self.kinematics
+            + self.constitutive
+            + self.forces
+            + self.neighbourhoods
+            + self.shape_functions
+            + self.transfer
+            + self.fracture
     }
 }
 
@@ -171,6 +186,7 @@ impl Simulation {
             backend: s.search,
             end_time: case.run.end_time,
             velocity_transfer: s.velocity_transfer,
+            fracture: Eigenerosion::from_case(case),
         };
         if settings.mode == Mode::Variational {
             anyhow::bail!("{}: --mode variational is not available yet: the variational Newton integrator is being built; use --mode explicit", loaded.path.display());
@@ -346,6 +362,18 @@ impl Simulation {
         let results: Vec<Result<Update, (usize, String)>> = (0..p.len())
             .into_par_iter()
             .map(|i| {
+                if p.failed[i] {
+                    // A failed point carries no stress and its state no longer evolves.
+                    return Ok(Update {
+                        first_piola: Matrix3::zeros(),
+                        cauchy: Matrix3::zeros(),
+                        state: p.internal[i],
+                        stored_energy: 0.0,
+                        dissipated_energy: 0.0,
+                        plastic_power: 0.0,
+                        wave_speed: p.wave_speed[i],
+                    });
+                }
                 self.materials[p.material[i] as usize]
                     .update(&deformation[i], &p.internal[i], h)
                     .map_err(|e| (i, e.to_string()))
@@ -456,6 +484,24 @@ impl Simulation {
         self.timings.kinematics += t_kinematics + (t_commit - t_forces);
         self.timings.constitutive += t_constitutive - t_kinematics;
         self.timings.forces += t_forces - t_constitutive;
+
+        // Failure check on the committed state (METHOD.md section 6).
+        let failures = match &self.settings.fracture {
+            Some(erosion) => {
+                let check = erosion.check(&self.points);
+                fail_points(&mut self.points, &check.failed);
+                check.failed.len()
+            }
+            None => 0,
+        };
+        let t_fracture = clock.elapsed().as_secs_f64();
+        self.timings.fracture += t_fracture - t_commit;
+        if failures > 0 && !reconnect {
+            // The failed points' stresses leave the nodal forces of the next step.
+            self.update_forces_after_reconnection();
+        }
+        let t_commit = clock.elapsed().as_secs_f64();
+        self.timings.forces += t_commit - t_fracture;
         if reconnect {
             let (kinetic_before, momentum_before, angular_before) = self.nodal_kinetics();
             self.shape = self.build_shape_functions()?;
@@ -480,6 +526,8 @@ impl Simulation {
             projection_iterations,
             energy_defect: 0.0,
             reconnected: reconnect,
+            failures,
+            contact_fallbacks: if reconnect { self.shape.contact_fallbacks } else { 0 },
         };
         Ok(self.last)
     }
@@ -522,6 +570,27 @@ impl Simulation {
                     PROJECTION_MAX_ITERATIONS,
                     constrain.as_ref().map(|c| c as &crate::action::Constraint<'_>),
                 );
+                // Seizing contact is the averaging (METHOD.md section 5); the projection would
+                // keep the velocity jump between bodies that meet. Nodes shared by two bodies
+                // therefore take the average, and the other nodes restore the momenta **(ours)**.
+                let shared = self.shape.shared_nodes(&self.points.body, &self.nodes.body, n);
+                if shared.iter().any(|s| *s) {
+                    for a in 0..n {
+                        if shared[a] {
+                            v[a] = average[a];
+                        }
+                    }
+                    if constraints.is_empty() {
+                        let free: Vec<bool> = shared.iter().map(|s| !s).collect();
+                        crate::action::correct_momenta(
+                            &self.nodes.position,
+                            &self.nodes.mass,
+                            momenta,
+                            &mut v,
+                            Some(&free),
+                        );
+                    }
+                }
                 // The projection is exact for rigid and linear fields but, unlike the average,
                 // can overshoot near velocity jumps (bodies meeting): blend back towards the
                 // average as far as needed to keep K <= K_before, so that the transfer never

@@ -1,0 +1,179 @@
+//! Fracture by material-point erosion (eigenerosion), METHOD.md section 6.
+//!
+//! The energy-release rate of failing material point `p` is the epsilon-ball average
+//! `G_p = (C eps / m_eps) sum_{q in B_eps(x_p)} m_q w_q`, `m_eps = sum_{q in B_eps(x_p)} m_q`,
+//! over the intact points `q` of the same body within `eps` of `x_p` (failed points have
+//! already released their energy; counting their mass would dilute `G` exactly at a crack
+//! front **(ours)**). `w_q` is the free energy per unit reference volume, plus the dissipated
+//! work with `energy = "free+dissipated"`. A point fails when `G_p >= Gc` of its material.
+//!
+//! At most one failure per epsilon-ball per step: of the points with `G_p >= Gc`, a point
+//! fails only if no other such point of its body within `eps` has a larger `G/Gc` (ties to
+//! the lower index). This is a selection of local maxima, so the result does not depend on
+//! the order of evaluation (nor on the thread count).
+//!
+//! Only points near a "hot" point can fail: `G_p <= C eps max_{q in B_eps} w_q`, so a point
+//! fails only if some `q` within `eps` has `C eps w_q >= Gc`. The check therefore searches
+//! only the neighbourhood of the hot points, and costs one pass over the points when nothing
+//! is close to failing.
+
+use crate::case::{Case, FractureEnergy, FractureModel};
+use crate::neighbourhoods::{CellList, NodeIndex};
+use crate::state::MaterialPoints;
+use nalgebra::Vector3;
+use rayon::prelude::*;
+
+/// Eigenerosion settings resolved from the case.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Eigenerosion {
+    /// Radius `eps` of the averaging ball (m).
+    pub epsilon: f64,
+    /// The normalising constant `C`.
+    pub constant: f64,
+    pub energy: FractureEnergy,
+    /// `Gc` per material (J/m^2), `None`: the material does not fail.
+    pub critical_energy_release_rate: Vec<Option<f64>>,
+}
+
+/// What one failure check found.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FailureCheck {
+    /// The points that fail now, in increasing order.
+    pub failed: Vec<usize>,
+    /// Their energy-release rates `G_p` (J/m^2).
+    pub energy_release_rate: Vec<f64>,
+    /// Points whose `G_p` was evaluated.
+    pub evaluated: usize,
+}
+
+impl Eigenerosion {
+    /// `None` when the case has no fracture model.
+    pub fn from_case(case: &Case) -> Option<Self> {
+        let f = &case.fracture;
+        if f.model != FractureModel::Eigenerosion {
+            return None;
+        }
+        let critical_energy_release_rate =
+            case.materials.iter().map(|m| f.critical_energy_release_rate.get(&m.name).copied()).collect();
+        Some(Self {
+            epsilon: f.epsilon.expect("validated: eigenerosion has an epsilon"),
+            constant: f.constant.unwrap_or(1.0),
+            energy: f.energy,
+            critical_energy_release_rate,
+        })
+    }
+
+    /// `w_q`: the energy density that drives failure, per unit reference volume.
+    pub fn energy_density(&self, points: &MaterialPoints, q: usize) -> f64 {
+        match self.energy {
+            FractureEnergy::Free => points.stored_energy[q],
+            FractureEnergy::FreePlusDissipated => points.stored_energy[q] + points.dissipated_energy[q],
+        }
+    }
+
+    fn critical(&self, points: &MaterialPoints, p: usize) -> Option<f64> {
+        self.critical_energy_release_rate.get(points.material[p] as usize).copied().flatten()
+    }
+
+    /// The points that fail in the current state (nothing is modified).
+    pub fn check(&self, points: &MaterialPoints) -> FailureCheck {
+        let n = points.len();
+        let eps = self.epsilon;
+        let can_fail = |p: usize| !points.failed[p] && self.critical(points, p).is_some();
+        // Hot points: C eps w_q >= Gc (an upper bound of any G they contribute to).
+        let hot: Vec<usize> = (0..n)
+            .into_par_iter()
+            .filter(|&q| {
+                can_fail(q) && self.constant * eps * self.energy_density(points, q) >= self.critical(points, q).unwrap()
+            })
+            .collect();
+        if hot.is_empty() {
+            return FailureCheck::default();
+        }
+        let hot_index = CellList::new(&hot.iter().map(|&q| points.position[q]).collect::<Vec<_>>(), eps);
+        let near_hot = |p: usize, buffer: &mut Vec<(u32, f64)>| {
+            buffer.clear();
+            hot_index.within(&points.position[p], eps, buffer);
+            buffer.iter().any(|&(k, _)| points.body[hot[k as usize]] == points.body[p])
+        };
+        let candidates: Vec<usize> = (0..n)
+            .into_par_iter()
+            .filter(|&p| can_fail(p))
+            .map_init(Vec::new, |buffer, p| near_hot(p, buffer).then_some(p))
+            .flatten()
+            .collect();
+        // Every point within eps of a candidate, indexed once.
+        let (lo, hi) = candidates
+            .iter()
+            .fold((Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)), |(lo, hi), &p| {
+                (lo.inf(&points.position[p]), hi.sup(&points.position[p]))
+            });
+        let (lo, hi) = (lo.add_scalar(-eps), hi.add_scalar(eps));
+        let region: Vec<usize> = (0..n)
+            .into_par_iter()
+            .filter(|&q| {
+                let x = &points.position[q];
+                !points.failed[q] && (0..3).all(|i| x[i] >= lo[i] && x[i] <= hi[i])
+            })
+            .collect();
+        let region_index = CellList::new(&region.iter().map(|&q| points.position[q]).collect::<Vec<_>>(), eps);
+        let ratios: Vec<(f64, f64)> = candidates
+            .par_iter()
+            .map_init(Vec::new, |buffer, &p| {
+                buffer.clear();
+                region_index.within(&points.position[p], eps, buffer);
+                // Sorted so that the sum does not depend on the cell layout.
+                buffer.sort_unstable_by_key(|&(k, _)| k);
+                let (mut mass, mut energy) = (0.0, 0.0);
+                for &(k, _) in buffer.iter() {
+                    let q = region[k as usize];
+                    if points.body[q] == points.body[p] {
+                        mass += points.mass[q];
+                        energy += points.mass[q] * self.energy_density(points, q);
+                    }
+                }
+                let g = self.constant * eps * energy / mass;
+                (g, g / self.critical(points, p).unwrap())
+            })
+            .collect();
+        // Local maxima of G/Gc among the points at or above Gc.
+        let failing: Vec<usize> = (0..candidates.len()).filter(|&i| ratios[i].1 >= 1.0).collect();
+        let failing_index =
+            CellList::new(&failing.iter().map(|&i| points.position[candidates[i]]).collect::<Vec<_>>(), eps);
+        let winners: Vec<usize> = failing
+            .par_iter()
+            .map_init(Vec::new, |buffer, &i| {
+                let p = candidates[i];
+                buffer.clear();
+                failing_index.within(&points.position[p], eps, buffer);
+                let beaten = buffer.iter().any(|&(k, _)| {
+                    let j = failing[k as usize];
+                    let q = candidates[j];
+                    q != p
+                        && points.body[q] == points.body[p]
+                        && (ratios[j].1, std::cmp::Reverse(q)) > (ratios[i].1, std::cmp::Reverse(p))
+                });
+                (!beaten).then_some(i)
+            })
+            .flatten()
+            .collect();
+        FailureCheck {
+            failed: winners.iter().map(|&i| candidates[i]).collect(),
+            energy_release_rate: winners.iter().map(|&i| ratios[i].0).collect(),
+            evaluated: candidates.len(),
+        }
+    }
+}
+
+/// Fail material points: they keep mass, momentum and position, carry no stress from now on,
+/// and their stored energy is released into the dissipated account (the work of fracture), so
+/// that the energy balance stays closed.
+pub fn fail_points(points: &mut MaterialPoints, failed: &[usize]) {
+    for &p in failed {
+        points.failed[p] = true;
+        points.dissipated_energy[p] += points.stored_energy[p];
+        points.stored_energy[p] = 0.0;
+        points.cauchy_stress[p] = nalgebra::Matrix3::zeros();
+        points.first_piola_stress[p] = nalgebra::Matrix3::zeros();
+    }
+}
