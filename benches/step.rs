@@ -58,6 +58,7 @@ fn step(c: &mut Criterion) {
                 neighbourhoods: sim.timings.neighbourhoods - before.neighbourhoods,
                 shape_functions: sim.timings.shape_functions - before.shape_functions,
                 transfer: sim.timings.transfer - before.transfer,
+                fracture: sim.timings.fracture - before.fracture,
             };
             let per = |x: f64| 1e6 * x / (steps * points as f64);
             let pairs = sim.shape.neighbourhoods.pair_count() as f64 / points as f64;
