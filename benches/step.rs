@@ -81,5 +81,38 @@ fn step(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, step);
+/// The eigenerosion failure check on the 20k-point block (epsilon = 2 spacings, about 33
+/// points per ball): with nothing near failure (one pass over the points), and the worst case
+/// in which every point must be evaluated (a checkerboard of energy densities: half the
+/// points "hot", none failing).
+fn failure_check(c: &mut Criterion) {
+    use otm_var::case::FractureEnergy;
+    use otm_var::fracture::Eigenerosion;
+    let mut group = c.benchmark_group("failure_check");
+    group.sample_size(10);
+    let mut sim = Simulation::new(&block_case(27, 4.0)).unwrap();
+    let points = sim.points.len();
+    group.throughput(Throughput::Elements(points as u64));
+    let (epsilon, constant, w0) = (2e-3, 1.0, 1e6);
+    let erosion = Eigenerosion {
+        epsilon,
+        constant,
+        energy: FractureEnergy::Free,
+        critical_energy_release_rate: vec![Some(1.5 * constant * epsilon * w0)],
+    };
+    for (label, checkerboard) in [("quiet", false), ("all_evaluated", true)] {
+        for p in 0..points {
+            let x = sim.points.reference_position[p] * 1e3;
+            let parity = (x.x.floor() + x.y.floor() + x.z.floor()) as i64 % 2;
+            sim.points.stored_energy[p] = if checkerboard { 2.0 * w0 * parity as f64 } else { 0.5 * w0 };
+        }
+        let check = erosion.check(&sim.points);
+        assert!(check.failed.is_empty());
+        eprintln!("{label}: {} of {points} points evaluated", check.evaluated);
+        group.bench_function(label, |b| b.iter(|| erosion.check(&sim.points)));
+    }
+    group.finish();
+}
+
+criterion_group!(benches, step, failure_check);
 criterion_main!(benches);

@@ -64,6 +64,8 @@ pub struct ShapeFunctions {
     /// Material points whose joint (two-body) neighbourhood had no max-ent solution and
     /// that interpolate from their own body's nodes alone.
     pub contact_fallbacks: usize,
+    /// Material points whose support had to grow to enclose them (see `reconnect`).
+    pub enlarged_neighbourhoods: usize,
     /// Wall time of the range search and of the LME evaluations (s).
     pub search_seconds: f64,
     pub lme_seconds: f64,
@@ -71,6 +73,10 @@ pub struct ShapeFunctions {
 
 /// A projection of nodal vectors onto the admissible ones (the boundary conditions).
 pub type Constraint<'a> = dyn Fn(&mut [Vector3<f64>]) + Sync + 'a;
+
+/// Factor on a failed point's support, and how often it may be applied.
+const SUPPORT_ENLARGEMENT: f64 = 1.5;
+const MAX_SUPPORT_ENLARGEMENTS: usize = 2;
 
 /// Material points per parallel task.
 const CHUNK: usize = 512;
@@ -159,19 +165,59 @@ impl ShapeFunctions {
         multiplier: &mut [Vector3<f64>],
     ) -> Result<Self, ShapeFunctionFailure> {
         let radius = scaled_neighbourhood_radius(settings.gamma, c.lme_tolerance);
-        let support: Vec<Vector3<f64>> = c.point_spacing.par_iter().map(|h| h * radius).collect();
-        let query = NeighbourQuery {
-            node_position: c.node_position,
-            node_body: c.node_body,
-            point_position: c.point_position,
-            point_body: c.point_body,
-            support: &support,
-            contact_radius: c.contact_radius,
-        };
-        let search_start = std::time::Instant::now();
-        let neighbourhoods = Neighbourhoods::build(&query, c.backend);
-        let search_seconds = search_start.elapsed().as_secs_f64();
-        let lme_start = std::time::Instant::now();
+        let mut support: Vec<Vector3<f64>> = c.point_spacing.par_iter().map(|h| h * radius).collect();
+        let (mut search_seconds, mut lme_seconds, mut enlarged) = (0.0, 0.0, 0);
+        // A point of a distorted cell at a surface can fall outside the convex hull of the
+        // nodes within its support (LME has no solution there): its support grows by half,
+        // up to twice, before the failure is reported **(ours)**.
+        for attempt in 0..=MAX_SUPPORT_ENLARGEMENTS {
+            let query = NeighbourQuery {
+                node_position: c.node_position,
+                node_body: c.node_body,
+                point_position: c.point_position,
+                point_body: c.point_body,
+                support: &support,
+                contact_radius: c.contact_radius,
+            };
+            let search_start = std::time::Instant::now();
+            let neighbourhoods = Neighbourhoods::build(&query, c.backend);
+            search_seconds += search_start.elapsed().as_secs_f64();
+            let lme_start = std::time::Instant::now();
+            let (value, gradient, newton_iterations, contact_fallbacks, failures) =
+                Self::evaluate_all(c, settings, &neighbourhoods, multiplier);
+            lme_seconds += lme_start.elapsed().as_secs_f64();
+            if failures.is_empty() {
+                return Ok(Self {
+                    neighbourhoods,
+                    value,
+                    gradient,
+                    newton_iterations,
+                    contact_fallbacks,
+                    enlarged_neighbourhoods: enlarged,
+                    search_seconds,
+                    lme_seconds,
+                });
+            }
+            if attempt == MAX_SUPPORT_ENLARGEMENTS {
+                return Err(failures.into_iter().next().expect("non-empty"));
+            }
+            enlarged += failures.len();
+            for f in &failures {
+                support[f.point] *= SUPPORT_ENLARGEMENT;
+            }
+        }
+        unreachable!("the last attempt returns")
+    }
+
+    /// LME values and gradients on given neighbourhoods; the points that failed (their values
+    /// are left zero), in increasing order.
+    #[allow(clippy::type_complexity)]
+    fn evaluate_all(
+        c: &Connectivity,
+        settings: &LmeSettings,
+        neighbourhoods: &Neighbourhoods,
+        multiplier: &mut [Vector3<f64>],
+    ) -> (Vec<f64>, Vec<Vector3<f64>>, usize, usize, Vec<ShapeFunctionFailure>) {
         let pairs = neighbourhoods.pair_count();
         let mut value = vec![0.0; pairs];
         let mut gradient = vec![Vector3::zeros(); pairs];
@@ -179,14 +225,14 @@ impl ShapeFunctions {
         let value_chunks = pair_chunks_mut(offsets, &mut value, CHUNK);
         let gradient_chunks = pair_chunks_mut(offsets, &mut gradient, CHUNK);
         let multiplier_chunks: Vec<&mut [Vector3<f64>]> = multiplier.chunks_mut(CHUNK).collect();
-        let results: Vec<Result<(usize, usize), ShapeFunctionFailure>> = value_chunks
+        let results: Vec<(usize, usize, Vec<ShapeFunctionFailure>)> = value_chunks
             .into_par_iter()
             .zip(gradient_chunks)
             .zip(multiplier_chunks)
             .map(|(((points, values), (_, gradients)), multipliers)| {
                 let mut scratch = LmeScratch::default();
                 let mut nodes = Vec::new();
-                let (mut iterations, mut fallbacks) = (0, 0);
+                let (mut iterations, mut fallbacks, mut failures) = (0, 0, Vec::new());
                 let base = offsets[points.start] as usize;
                 for (local, p) in points.clone().enumerate() {
                     let range = offsets[p] as usize - base..offsets[p + 1] as usize - base;
@@ -202,48 +248,41 @@ impl ShapeFunctions {
                         &mut gradients[range.clone()],
                         &mut scratch,
                     );
-                    let report = match first {
-                        Ok(report) => report,
+                    match first {
+                        Ok(report) => iterations += report.iterations,
                         Err(error) => {
                             // Adding another body's nodes only enlarges the convex hull, so
                             // a joint neighbourhood fails where the own one would not only
                             // numerically (nodes of two bodies nearly on top of each other make
                             // the dual badly conditioned). Then the point interpolates from its
                             // own body's nodes this step, the contact nodes get zero weight, and
-                            // it is counted; outside its own hull too, it is an error **(ours)**.
-                            let own = own_body_fallback(c, &neighbourhoods, p, settings, &mut multipliers[local]);
-                            let (own_values, own_gradients, report, own_pairs) =
-                                own.ok_or(ShapeFunctionFailure { point: p, error })?;
+                            // it is counted; outside its own hull too, it is a failure **(ours)**.
                             values[range.clone()].fill(0.0);
                             gradients[range.clone()].fill(Vector3::zeros());
-                            for ((k, v), g) in own_pairs.iter().zip(own_values).zip(own_gradients) {
-                                values[range.start + k] = v;
-                                gradients[range.start + k] = g;
+                            match own_body_fallback(c, neighbourhoods, p, settings, &mut multipliers[local]) {
+                                Some((own_values, own_gradients, report, own_pairs)) => {
+                                    for ((k, v), g) in own_pairs.iter().zip(own_values).zip(own_gradients) {
+                                        values[range.start + k] = v;
+                                        gradients[range.start + k] = g;
+                                    }
+                                    fallbacks += 1;
+                                    iterations += report.iterations;
+                                }
+                                None => failures.push(ShapeFunctionFailure { point: p, error }),
                             }
-                            fallbacks += 1;
-                            report
                         }
-                    };
-                    iterations += report.iterations;
+                    }
                 }
-                Ok((iterations, fallbacks))
+                (iterations, fallbacks, failures)
             })
             .collect();
-        let (mut newton_iterations, mut contact_fallbacks) = (0, 0);
-        for r in results {
-            let (iterations, fallbacks) = r?;
+        let (mut newton_iterations, mut contact_fallbacks, mut failures) = (0, 0, Vec::new());
+        for (iterations, fallbacks, f) in results {
             newton_iterations += iterations;
             contact_fallbacks += fallbacks;
+            failures.extend(f);
         }
-        Ok(Self {
-            neighbourhoods,
-            value,
-            gradient,
-            newton_iterations,
-            contact_fallbacks,
-            search_seconds,
-            lme_seconds: lme_start.elapsed().as_secs_f64(),
-        })
+        (value, gradient, newton_iterations, contact_fallbacks, failures)
     }
 
     /// Nodes in the neighbourhood of a material point of another body (contact nodes).
@@ -431,8 +470,8 @@ impl ShapeFunctions {
         };
         let momentum: Vec<Vector3<f64>> = point_velocity.iter().zip(point_mass).map(|(v, m)| v * *m).collect();
         let mut b = self.gather_vector(&momentum, n);
+        // `v` comes in admissible (prescribed values included); the updates stay homogeneous.
         project(&mut b);
-        project(v);
         let b_norm = deterministic_sum(n, |a| b[a].norm_squared()).sqrt();
         if b_norm == 0.0 {
             v.iter_mut().for_each(|x| *x = Vector3::zeros());

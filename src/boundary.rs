@@ -10,8 +10,8 @@ use nalgebra::Vector3;
 /// What a condition does to a node's velocity.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Constraint {
-    /// Zero the selected Cartesian components.
-    Fixed([bool; 3]),
+    /// Hold the selected Cartesian components at the given velocity (zero: clamped).
+    Fixed([bool; 3], Vector3<f64>),
     /// Remove the component along the unit normal.
     Symmetry(Vector3<f64>),
 }
@@ -50,7 +50,7 @@ impl Constraints {
                         Component::Z => 2,
                     }] = true;
                 }
-                Constraint::Fixed(mask)
+                Constraint::Fixed(mask, Vector3::from(bc.velocity.unwrap_or_default()))
             };
             let before = c.node.len();
             for (k, x) in nodes.iter().enumerate() {
@@ -71,15 +71,30 @@ impl Constraints {
         Ok(c)
     }
 
-    /// Project the nodal vectors (velocities or momenta) onto the admissible set.
+    /// Project nodal velocities onto the admissible set (prescribed values included).
     pub fn apply(&self, v: &mut [Vector3<f64>]) {
+        self.project(v, true);
+    }
+
+    /// Project nodal increments (search directions, residuals) onto the admissible ones: the
+    /// same conditions with every prescribed velocity zero.
+    pub fn apply_homogeneous(&self, v: &mut [Vector3<f64>]) {
+        self.project(v, false);
+    }
+
+    /// Whether any condition prescribes a non-zero velocity.
+    pub fn has_prescribed_velocity(&self) -> bool {
+        self.constraint.iter().any(|c| matches!(c, Constraint::Fixed(m, v) if (0..3).any(|i| m[i] && v[i] != 0.0)))
+    }
+
+    fn project(&self, v: &mut [Vector3<f64>], prescribed: bool) {
         for (&a, c) in self.node.iter().zip(&self.constraint) {
             let va = &mut v[a as usize];
             match c {
-                Constraint::Fixed(mask) => {
+                Constraint::Fixed(mask, value) => {
                     for (i, fixed) in mask.iter().enumerate() {
                         if *fixed {
-                            va[i] = 0.0;
+                            va[i] = if prescribed { value[i] } else { 0.0 };
                         }
                     }
                 }

@@ -204,6 +204,26 @@ pub struct BodyCard {
     /// Cells carrying the material points of structured kinds.
     #[serde(default)]
     pub cells: CellKind,
+    /// Initial velocity gradient `L` (rows): the initial velocity is
+    /// `v0 + omega x (x - c) + L (x - c)`, `c` the centre of mass (homogeneous loading
+    /// states, expanding rings) **(ours)**.
+    pub velocity_gradient: Option<[[f64; 3]; 3]>,
+    /// Material points whose reference position lies in this box start failed (pre-cracks).
+    pub initially_failed: Option<BoxRegion>,
+}
+
+/// An axis-aligned box `min <= x <= max`.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BoxRegion {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+impl BoxRegion {
+    pub fn contains(&self, x: &[f64; 3]) -> bool {
+        (0..3).all(|i| x[i] >= self.min[i] && x[i] <= self.max[i])
+    }
 }
 
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -267,6 +287,9 @@ pub struct BoundaryCard {
     pub fix: Vec<Component>,
     #[serde(default)]
     pub symmetry: bool,
+    /// Velocity the `fix`ed components are held at (default zero): loading by prescribed
+    /// boundary velocity.
+    pub velocity: Option<[f64; 3]>,
 }
 
 #[derive(Clone, Debug, Default, Deserialize, PartialEq)]
@@ -700,6 +723,16 @@ impl Case {
             if let Some(t) = b.temperature {
                 positive(at("bodies", i, "temperature"), t)?;
             }
+            if let Some(l) = &b.velocity_gradient {
+                if !l.iter().flatten().all(|c| c.is_finite()) {
+                    return Err((at("bodies", i, "velocity_gradient"), "must be finite".into()));
+                }
+            }
+            if let Some(r) = &b.initially_failed {
+                if (0..3).any(|k| !(r.min[k] <= r.max[k])) {
+                    return Err((at("bodies", i, "initially_failed"), "needs min <= max in every component".into()));
+                }
+            }
             if let Some(cells) = crate::discretisation::estimated_cells(&b.geometry, b.spacing) {
                 if cells > crate::discretisation::MAX_CELLS {
                     return Err((
@@ -735,6 +768,17 @@ impl Case {
                     at("boundary", i, "fix"),
                     "a boundary condition needs `fix` components or `symmetry = true`".into(),
                 ));
+            }
+            if let Some(v) = bc.velocity {
+                if bc.symmetry || bc.fix.is_empty() {
+                    return Err((
+                        at("boundary", i, "velocity"),
+                        "a prescribed velocity needs `fix` components (and no `symmetry`)".into(),
+                    ));
+                }
+                if !v.iter().all(|c| c.is_finite()) {
+                    return Err((at("boundary", i, "velocity"), "must be finite".into()));
+                }
             }
         }
         if !(self.contact.radius.is_finite() && self.contact.radius >= 0.0) {

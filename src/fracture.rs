@@ -2,10 +2,11 @@
 //!
 //! The energy-release rate of failing material point `p` is the epsilon-ball average
 //! `G_p = (C eps / m_eps) sum_{q in B_eps(x_p)} m_q w_q`, `m_eps = sum_{q in B_eps(x_p)} m_q`,
-//! over the intact points `q` of the same body within `eps` of `x_p` (failed points have
-//! already released their energy; counting their mass would dilute `G` exactly at a crack
-//! front **(ours)**). `w_q` is the free energy per unit reference volume, plus the dissipated
-//! work with `energy = "free+dissipated"`. A point fails when `G_p >= Gc` of its material.
+//! over the material points `q` of the same body within `eps` of `x_p`. `w_q` is the free
+//! energy per unit reference volume, plus the dissipated work with
+//! `energy = "free+dissipated"`, and zero at failed points: they have released their energy
+//! but keep their mass, as the crack faces of the continuum carry no energy (the traction-free
+//! flanks of a tip field). A point fails when `G_p >= Gc` of its material.
 //!
 //! At most one failure per epsilon-ball per step: of the points with `G_p >= Gc`, a point
 //! fails only if no other such point of its body within `eps` has a larger `G/Gc` (ties to
@@ -65,6 +66,9 @@ impl Eigenerosion {
 
     /// `w_q`: the energy density that drives failure, per unit reference volume.
     pub fn energy_density(&self, points: &MaterialPoints, q: usize) -> f64 {
+        if points.failed[q] {
+            return 0.0;
+        }
         match self.energy {
             FractureEnergy::Free => points.stored_energy[q],
             FractureEnergy::FreePlusDissipated => points.stored_energy[q] + points.dissipated_energy[q],
@@ -113,7 +117,7 @@ impl Eigenerosion {
             .into_par_iter()
             .filter(|&q| {
                 let x = &points.position[q];
-                !points.failed[q] && (0..3).all(|i| x[i] >= lo[i] && x[i] <= hi[i])
+                (0..3).all(|i| x[i] >= lo[i] && x[i] <= hi[i])
             })
             .collect();
         let region_index = CellList::new(&region.iter().map(|&q| points.position[q]).collect::<Vec<_>>(), eps);

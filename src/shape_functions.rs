@@ -167,6 +167,30 @@ pub fn evaluate<const D: usize>(
     gradients: &mut [SVector<f64, D>],
     scratch: &mut LmeScratch<D>,
 ) -> Result<LmeReport, LmeError> {
+    let warm = *multiplier != SVector::<f64, D>::zeros();
+    match evaluate_from(x, nodes, spacing, settings, multiplier, values, gradients, scratch) {
+        // A warm start from a multiplier near the hull's exponential tail can stall the line
+        // search where a cold start converges (seen on distorted surface cells of the ball
+        // map): retry once from zero before giving up.
+        Err(_) if warm => {
+            *multiplier = SVector::zeros();
+            evaluate_from(x, nodes, spacing, settings, multiplier, values, gradients, scratch)
+        }
+        result => result,
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn evaluate_from<const D: usize>(
+    x: &SVector<f64, D>,
+    nodes: &[SVector<f64, D>],
+    spacing: &SVector<f64, D>,
+    settings: &LmeSettings,
+    multiplier: &mut SVector<f64, D>,
+    values: &mut [f64],
+    gradients: &mut [SVector<f64, D>],
+    scratch: &mut LmeScratch<D>,
+) -> Result<LmeReport, LmeError> {
     assert_eq!(values.len(), nodes.len());
     assert_eq!(gradients.len(), nodes.len());
     if nodes.is_empty() {

@@ -260,11 +260,21 @@ impl Simulation {
         for (card, range) in case.bodies.iter().zip(&sim.bodies) {
             let com = sim.centre_of_mass(range.points.clone());
             let (v0, omega) = (Vector3::from(card.velocity), Vector3::from(card.angular_velocity));
+            let gradient = card.velocity_gradient.map(|rows| Matrix3::from_fn(|i, j| rows[i][j])).unwrap_or_default();
+            let field = |x: &Vector3<f64>| v0 + omega.cross(&(x - com)) + gradient * (x - com);
             for a in range.nodes.clone() {
-                sim.nodes.velocity[a] = v0 + omega.cross(&(sim.nodes.position[a] - com));
+                sim.nodes.velocity[a] = field(&sim.nodes.position[a]);
             }
             for p in range.points.clone() {
-                sim.points.velocity[p] = v0 + omega.cross(&(sim.points.position[p] - com));
+                sim.points.velocity[p] = field(&sim.points.position[p]);
+            }
+            if let Some(region) = &card.initially_failed {
+                let failed: Vec<usize> = range
+                    .points
+                    .clone()
+                    .filter(|&p| region.contains(&sim.points.reference_position[p].into()))
+                    .collect();
+                fail_points(&mut sim.points, &failed);
             }
         }
         let (mass, position, velocity) = (&sim.points.mass, &sim.points.position, &sim.points.velocity);
@@ -386,6 +396,9 @@ impl Simulation {
         let (stable, limiting) = self.stable_step();
         let h = match self.settings.time_step {
             TimeStepRule::Fixed => self.settings.fixed_dt.expect("validated"),
+            // Every material point has failed: nothing limits the step but the last one
+            // (the fragments fly freely).
+            _ if limiting == usize::MAX && self.last.dt > 0.0 => self.last.dt,
             _ => stable,
         };
         if !(h.is_finite() && h > 0.0) {
@@ -415,6 +428,8 @@ impl Simulation {
             .into_par_iter()
             .map(|a| self.nodes.velocity[a] + self.nodes.force[a] * (h * w0 * inv_mass[a]))
             .collect();
+        let prescribed = self.constraints.has_prescribed_velocity();
+        let unconstrained_mid = if prescribed { velocity_mid.clone() } else { Vec::new() };
         self.constraints.apply(&mut velocity_mid);
         let next_position: Vec<Vector3<f64>> =
             (0..n).into_par_iter().map(|a| self.nodes.position[a] + velocity_mid[a] * h).collect();
@@ -435,11 +450,21 @@ impl Simulation {
         let force: Vec<Vector3<f64>> = internal.par_iter().zip(&external).map(|(fi, fe)| fi + fe).collect();
         let mut velocity: Vec<Vector3<f64>> =
             (0..n).into_par_iter().map(|a| velocity_mid[a] + force[a] * (h * w1 * inv_mass[a])).collect();
+        let unconstrained = if prescribed { velocity.clone() } else { Vec::new() };
         self.constraints.apply(&mut velocity);
         let t_forces = clock.elapsed().as_secs_f64();
         self.external_work += deterministic_sum(n, |a| {
             (self.nodes.external_force[a] + external[a]).dot(&(next_position[a] - self.nodes.position[a])) * 0.5
         });
+        if prescribed {
+            // Work of the reactions that hold prescribed velocities: the impulses of both
+            // half-steps times the step's velocity (trapezoidal in the reaction force).
+            let mass = &self.nodes.mass;
+            self.external_work += deterministic_sum(n, |a| {
+                let impulse = (velocity_mid[a] - unconstrained_mid[a] + velocity[a] - unconstrained[a]) * mass[a];
+                impulse.dot(&velocity_mid[a])
+            });
+        }
 
         // Commit.
         if let Some(a) = next_position.iter().position(|x| !x.iter().all(|c| c.is_finite())) {
@@ -558,7 +583,9 @@ impl Simulation {
             VelocityTransfer::Projection => {
                 let mut v = std::mem::take(&mut self.nodes.velocity);
                 let constraints = &self.constraints;
-                let constrain = (!constraints.is_empty()).then_some(|x: &mut [Vector3<f64>]| constraints.apply(x));
+                constraints.apply(&mut v);
+                let constrain =
+                    (!constraints.is_empty()).then_some(|x: &mut [Vector3<f64>]| constraints.apply_homogeneous(x));
                 let it = self.shape.project(
                     &self.points.mass,
                     &self.nodes.position,

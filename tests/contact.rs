@@ -1,5 +1,4 @@
-//! Seizing contact (METHOD.md section 5): no interaction at a distance, the 1-D bar impact,
-//! and Hertz impact of an elastic sphere on a thick block.
+//! Seizing contact (METHOD.md section 5): no interaction at a distance and the 1-D bar impact.
 
 use nalgebra::Vector3;
 use otm_var::case::{LoadedCase, Override};

@@ -87,7 +87,7 @@ fn sphere_surface_nodes_on_sphere_and_volume_converges() {
     let mut previous = f64::INFINITY;
     for nodes_per_diameter in [12usize, 18, 24] {
         let spacing = 2.0 * r / (nodes_per_diameter - 1) as f64;
-        let g = Geometry::Sphere { center: [0.0, 0.0, 5e-3], radius: r };
+        let g = Geometry::Sphere { center: [0.0, 0.0, 5e-3], radius: r, quarter: false };
         let (v, c) = volume(&g, spacing, CellKind::Hexahedra);
         let error = ((v - exact) / exact).abs();
         assert!(error < 0.01, "{nodes_per_diameter} nodes per diameter: volume error {error}");
@@ -102,6 +102,11 @@ fn sphere_surface_nodes_on_sphere_and_volume_converges() {
         // The projectile's mass with the tabulated density (METHOD 1): 3.324 g.
         let mass = v * 12695.0;
         assert!((mass - 3.324e-3).abs() / 3.324e-3 < 0.01, "sphere mass {mass}");
+        // The quarter model: a quarter of the volume, every node in the quadrant.
+        let q = Geometry::Sphere { center: [0.0, 0.0, 5e-3], radius: r, quarter: true };
+        let (vq, cq) = volume(&q, spacing, CellKind::Hexahedra);
+        assert!(((4.0 * vq - exact) / exact).abs() < 1e-12, "quarter sphere volume {vq}");
+        assert!(cq.node_positions.iter().all(|p| p.x >= 0.0 && p.y >= 0.0));
     }
 }
 

@@ -207,9 +207,21 @@ pub fn cylinder(
     mapped_grid([square.clone(), square, uniform_coordinates(0.0, length, spacing)], map, volume, cells, false)
 }
 
-pub fn sphere(center: Vector3<f64>, radius: f64, spacing: f64, cells: CellKind) -> Result<Cloud, DiscretisationError> {
-    let n = ((2.0 * radius / spacing) - 1e-9).ceil().max(2.0) as usize;
+/// The ball map keeps the coordinate planes through the centre, so the quarter model is the
+/// image of the quarter cube `[0,1]^2 x [-1,1]` (an even number of cells across).
+pub fn sphere(
+    center: Vector3<f64>,
+    radius: f64,
+    spacing: f64,
+    cells: CellKind,
+    quarter: bool,
+) -> Result<Cloud, DiscretisationError> {
+    let mut n = ((2.0 * radius / spacing) - 1e-9).ceil().max(2.0) as usize;
+    if quarter {
+        n += n % 2;
+    }
     let cube: Vec<f64> = (0..=n).map(|i| -1.0 + 2.0 * i as f64 / n as f64).collect();
+    let half: Vec<f64> = cube[n / 2..].to_vec();
     let (gp, gw) = gauss_legendre(BALL_MAP_GAUSS_POINTS);
     let map = |x: &Vector3<f64>| center + ball_map(x).0 * radius;
     let volume = |lo: &Vector3<f64>, hi: &Vector3<f64>| {
@@ -226,7 +238,8 @@ pub fn sphere(center: Vector3<f64>, radius: f64, spacing: f64, cells: CellKind) 
         }
         v * h.product() * radius.powi(3)
     };
-    mapped_grid([cube.clone(), cube.clone(), cube], map, volume, cells, false)
+    let in_plane = if quarter { half } else { cube.clone() };
+    mapped_grid([in_plane.clone(), in_plane, cube], map, volume, cells, false)
 }
 
 #[cfg(test)]

@@ -25,8 +25,14 @@ pub use grids::{graded_coordinates, BALL_MAP_GAUSS_POINTS};
 pub enum Geometry {
     /// Axis-aligned box `[min, max]`.
     Box { min: [f64; 3], max: [f64; 3] },
-    /// Sphere of `radius` about `center`; surface nodes lie on the sphere.
-    Sphere { center: [f64; 3], radius: f64 },
+    /// Sphere of `radius` about `center`; surface nodes lie on the sphere. `quarter = true`
+    /// keeps only the quadrant x >= center.x, y >= center.y (symmetry model).
+    Sphere {
+        center: [f64; 3],
+        radius: f64,
+        #[serde(default)]
+        quarter: bool,
+    },
     /// Circular cylinder from `base` along `axis` (any length; normalised) of `length`.
     Cylinder { base: [f64; 3], axis: [f64; 3], radius: f64, length: f64 },
     /// Square plate normal to z, `center` at the centre of its volume, in-plane half width
@@ -139,9 +145,9 @@ pub fn discretise(
             }
             grids::cylinder(Vector3::from(*base), axis.normalize(), *radius, *length, spacing, cells)
         }
-        Geometry::Sphere { center, radius } => {
+        Geometry::Sphere { center, radius, quarter } => {
             positive("radius", *radius)?;
-            grids::sphere(Vector3::from(*center), *radius, spacing, cells)
+            grids::sphere(Vector3::from(*center), *radius, spacing, cells, *quarter)
         }
         Geometry::Gmsh { file } => {
             let path = case_dir.join(file);
@@ -161,7 +167,7 @@ pub fn estimated_cells(geometry: &Geometry, spacing: f64) -> Option<f64> {
             Some(side * side * n(*thickness))
         }
         Geometry::Cylinder { radius, length, .. } => Some(n(2.0 * radius).powi(2) * n(*length)),
-        Geometry::Sphere { radius, .. } => Some(n(2.0 * radius).powi(3)),
+        Geometry::Sphere { radius, quarter, .. } => Some(n(2.0 * radius).powi(3) / if *quarter { 4.0 } else { 1.0 }),
         Geometry::Gmsh { .. } => None,
     }
 }

@@ -1,0 +1,135 @@
+//! Eigenerosion (METHOD.md section 6): what failure conserves, order and thread independence,
+//! and Griffith's criterion for a pre-cracked plate.
+
+use nalgebra::Vector3;
+use otm_var::case::{LoadedCase, Override};
+use otm_var::simulation::Simulation;
+use std::path::{Path, PathBuf};
+
+/// A free steel-like block expanding from its centre (velocity gradient 2e4 /s) while it
+/// translates: it fragments, with nothing holding it.
+const EXPANDING_BLOCK: &str = r#"
+[run]
+name = "expanding-block"
+end_time = 1.0
+output_interval = 1.0
+
+[solver]
+gamma = 4.0
+
+# A generic steel-like elastic solid (round numbers, not a calibrated steel).
+[[materials]]
+name = "steel"
+model = "hencky"
+density = 7800.0
+youngs_modulus = 200e9
+poisson_ratio = 0.3
+
+[[bodies]]
+name = "block"
+material = "steel"
+geometry = { kind = "box", min = [0.0, 0.0, 0.0], max = [8e-3, 8e-3, 8e-3] }
+spacing = 1e-3
+velocity = [5.0, -2.0, 1.0]
+velocity_gradient = [[2e4, 0.0, 0.0], [0.0, 2e4, 0.0], [0.0, 0.0, 2e4]]
+
+[fracture]
+model = "eigenerosion"
+epsilon = 2e-3
+constant = 1.0
+# A low toughness (round number) so that the block fragments within a few hundred steps.
+critical_energy_release_rate = { "steel" = 2000.0 }
+"#;
+
+fn expanding_block() -> LoadedCase {
+    LoadedCase::from_text(EXPANDING_BLOCK.into(), PathBuf::from("expanding-block.toml"), PathBuf::from("."), None, &[])
+        .unwrap()
+}
+
+fn griffith(level: &str) -> LoadedCase {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/verification/griffith-plate.toml");
+    LoadedCase::load(&path, Some(level), &[] as &[Override]).unwrap()
+}
+
+/// Mass exactly, linear momentum to round-off while points fail; failed points carry no stress
+/// and keep the mass they had.
+#[test]
+fn failure_conserves_mass_and_momentum_and_failed_points_carry_no_stress() {
+    let mut sim = Simulation::new(&expanding_block()).unwrap();
+    let mass: Vec<f64> = sim.points.mass.clone();
+    let p0 = sim.diagnostics().momentum;
+    let scale: f64 = (0..sim.points.len()).map(|p| sim.points.mass[p] * sim.points.velocity[p].norm()).sum();
+    let mut failures = 0;
+    for _ in 0..300 {
+        let report = sim.advance().unwrap();
+        failures += report.failures;
+        let drift = (sim.diagnostics().momentum - p0).norm() / scale;
+        assert!(drift < 1e-12, "step {}: momentum drift {drift:e} ({failures} failures so far)", sim.step);
+    }
+    println!("{failures} of {} material points failed", sim.points.len());
+    assert!(failures >= 10, "the block must fragment: {failures} failures");
+    assert_eq!(sim.points.mass, mass, "failure must not change any mass");
+    assert_eq!(sim.points.failed.iter().filter(|f| **f).count(), failures);
+    for p in (0..sim.points.len()).filter(|&p| sim.points.failed[p]) {
+        assert_eq!(sim.points.cauchy_stress[p].norm(), 0.0, "failed point {p} carries stress");
+        assert_eq!(sim.points.first_piola_stress[p].norm(), 0.0, "failed point {p} carries stress");
+        assert_eq!(sim.points.stored_energy[p], 0.0, "failed point {p} stores energy");
+    }
+}
+
+fn run_failing(threads: usize) -> (Vec<bool>, Vec<Vector3<f64>>) {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| {
+        let mut sim = Simulation::new(&expanding_block()).unwrap();
+        for _ in 0..200 {
+            sim.advance().unwrap();
+        }
+        (sim.points.failed.clone(), sim.points.position.clone())
+    })
+}
+
+/// The failure selection is a local maximum of G/Gc: identical for 1 and 2 threads.
+#[test]
+fn failures_do_not_depend_on_the_thread_count() {
+    let (failed_1, position_1) = run_failing(1);
+    let (failed_2, position_2) = run_failing(2);
+    assert!(failed_1.iter().any(|f| *f), "the run must fail points");
+    assert_eq!(failed_1, failed_2);
+    assert_eq!(position_1, position_2);
+}
+
+/// Remote stress (mean sigma_yy between 0.6 H and 0.9 H from the crack plane) when the first
+/// material point beyond the pre-crack fails.
+fn griffith_initiation_stress(level: &str) -> f64 {
+    let loaded = griffith(level);
+    let mut sim = Simulation::new(&loaded).unwrap();
+    let half_height = 24e-3;
+    let far: Vec<usize> = (0..sim.points.len())
+        .filter(|&p| {
+            let y = sim.points.reference_position[p].y.abs();
+            y > 0.6 * half_height && y < 0.9 * half_height
+        })
+        .collect();
+    while sim.time < loaded.case.run.end_time {
+        if sim.advance().unwrap().failures > 0 {
+            return far.iter().map(|&p| sim.points.cauchy_stress[p][(1, 1)]).sum::<f64>() / far.len() as f64;
+        }
+    }
+    panic!("{level}: the crack did not start by {} s", sim.time);
+}
+
+/// Griffith: the pre-cracked plate starts to crack at a remote stress within 15% of
+/// sqrt(E' Gc / (pi a)) / sqrt(sec(pi a / 2W)), at two refinements.
+#[test]
+fn griffith_plate_cracks_at_the_griffith_stress() {
+    let (e, nu, gc, a, w): (f64, f64, f64, f64, f64) = (70e9, 0.3, 10.0, 8e-3, 24e-3);
+    let plane_strain_modulus = e / (1.0 - nu * nu);
+    let griffith = (plane_strain_modulus * gc / (std::f64::consts::PI * a)).sqrt()
+        / (1.0 / (std::f64::consts::PI * a / (2.0 * w)).cos()).sqrt();
+    for level in ["coarse", "fine"] {
+        let stress = griffith_initiation_stress(level);
+        let error = (stress - griffith) / griffith;
+        println!("{level}: crack starts at {stress:.4e} Pa, Griffith {griffith:.4e} Pa, error {:+.1}%", 100.0 * error);
+        assert!(error.abs() < 0.15, "{level}: {stress:e} Pa vs Griffith {griffith:e} Pa");
+    }
+}
