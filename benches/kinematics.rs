@@ -138,6 +138,7 @@ fn force_gather(c: &mut Criterion) {
         contact_radius: 0.0,
         lme_tolerance: 1e-6,
         backend: SearchBackend::CellList,
+        keep_going: false,
     };
     let settings = LmeSettings { gamma: 4.0, ..LmeSettings::default() };
     let mut multiplier = vec![Vector3::zeros(); n];

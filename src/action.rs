@@ -52,7 +52,7 @@ impl Quadrature {
 }
 
 /// LME shape functions of every material point at one configuration, on its neighbourhoods.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ShapeFunctions {
     pub neighbourhoods: Neighbourhoods,
     /// `N_a(x_p)` per pair.
@@ -66,6 +66,9 @@ pub struct ShapeFunctions {
     pub contact_fallbacks: usize,
     /// Material points whose support had to grow to enclose them (see `reconnect`).
     pub enlarged_neighbourhoods: usize,
+    /// `--keep-going`: points without max-ent functions, interpolating from their nearest
+    /// node (the simulation fails them).
+    pub orphans: Vec<usize>,
     /// Wall time of the range search and of the LME evaluations (s).
     pub search_seconds: f64,
     pub lme_seconds: f64,
@@ -118,6 +121,8 @@ pub struct Connectivity<'a> {
     pub contact_radius: f64,
     pub lme_tolerance: f64,
     pub backend: SearchBackend,
+    /// `--keep-going`: a point left without max-ent functions follows its nearest node.
+    pub keep_going: bool,
 }
 
 /// Own-body nodes only: values, gradients, report and the local pair indices they belong to;
@@ -186,7 +191,30 @@ impl ShapeFunctions {
             let (value, gradient, newton_iterations, contact_fallbacks, failures) =
                 Self::evaluate_all(c, settings, &neighbourhoods, multiplier);
             lme_seconds += lme_start.elapsed().as_secs_f64();
-            if failures.is_empty() {
+            let last = attempt == MAX_SUPPORT_ENLARGEMENTS;
+            let mut value = value;
+            let mut gradient = gradient;
+            let mut orphans = Vec::new();
+            if last && c.keep_going && failures.iter().all(|f| !neighbourhoods.nodes_of(f.point).is_empty()) {
+                for f in &failures {
+                    let x = c.point_position[f.point];
+                    let pairs = neighbourhoods.pairs(f.point);
+                    let nearest = pairs
+                        .clone()
+                        .min_by(|&a, &b| {
+                            let da = (c.node_position[neighbourhoods.pair_node[a] as usize] - x).norm_squared();
+                            let db = (c.node_position[neighbourhoods.pair_node[b] as usize] - x).norm_squared();
+                            da.total_cmp(&db)
+                        })
+                        .expect("non-empty");
+                    for k in pairs {
+                        value[k] = if k == nearest { 1.0 } else { 0.0 };
+                        gradient[k] = Vector3::zeros();
+                    }
+                    orphans.push(f.point);
+                }
+            }
+            if failures.is_empty() || !orphans.is_empty() {
                 return Ok(Self {
                     neighbourhoods,
                     value,
@@ -194,11 +222,12 @@ impl ShapeFunctions {
                     newton_iterations,
                     contact_fallbacks,
                     enlarged_neighbourhoods: enlarged,
+                    orphans,
                     search_seconds,
                     lme_seconds,
                 });
             }
-            if attempt == MAX_SUPPORT_ENLARGEMENTS {
+            if last {
                 return Err(failures.into_iter().next().expect("non-empty"));
             }
             enlarged += failures.len();

@@ -343,11 +343,14 @@ pub struct OutputSection {
     pub directory: Option<String>,
     #[serde(default = "default_fields")]
     pub fields: Vec<String>,
+    /// Simulated time between checkpoints (s); none by default (a checkpoint is still
+    /// written on SIGINT/SIGTERM).
+    pub checkpoint_interval: Option<f64>,
 }
 
 impl Default for OutputSection {
     fn default() -> Self {
-        Self { directory: None, fields: default_fields() }
+        Self { directory: None, fields: default_fields(), checkpoint_interval: None }
     }
 }
 
@@ -780,6 +783,9 @@ impl Case {
                     return Err((at("boundary", i, "velocity"), "must be finite".into()));
                 }
             }
+        }
+        if let Some(c) = self.output.checkpoint_interval {
+            positive(key(&["output", "checkpoint_interval"]), c)?;
         }
         if !(self.contact.radius.is_finite() && self.contact.radius >= 0.0) {
             return Err((key(&["contact", "radius"]), format!("must be >= 0, got {}", self.contact.radius)));

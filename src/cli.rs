@@ -68,12 +68,35 @@ pub struct RunArgs {
     /// No progress display.
     #[arg(long)]
     pub quiet: bool,
+    /// Write into an output directory that already holds a run (files of the same names are
+    /// replaced; nothing else is deleted).
+    #[arg(long)]
+    pub force: bool,
+    /// Fail material points whose constitutive update fails (det F <= 0, non-finite values)
+    /// instead of stopping; they are counted in the summary (`kept_going_failures`).
+    #[arg(long)]
+    pub keep_going: bool,
+}
+
+/// Options of `otm-var resume`.
+#[derive(Args, Debug, Clone)]
+pub struct ResumeArgs {
+    /// The output directory of the interrupted run (holds `checkpoint/`).
+    pub directory: PathBuf,
+    /// Worker threads (0 = all cores); results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// No progress display.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Run one simulation.
     Run(RunArgs),
+    /// Continue an interrupted run from its last checkpoint (appending to its outputs).
+    Resume(ResumeArgs),
     /// Validate a case without running it and print its discretisation summary.
     Check(CaseArgs),
     /// Research tools.
@@ -143,6 +166,7 @@ pub enum Inspect {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(args) => run_case(&args)?,
+        Command::Resume(args) => resume_run(&args)?,
         Command::Check(args) => {
             let loaded = args.load()?;
             let d = Discretisation::from_case(&loaded)?;
@@ -185,13 +209,11 @@ pub fn main() -> std::process::ExitCode {
     }
 }
 
+/// Files by which an output directory is recognised as holding a run.
+const RUN_FILES: [&str; 4] = ["summary.toml", "history.csv", "run.pvd", crate::io::checkpoint::DIRECTORY];
+
 /// `otm-var run`: one simulation with progress, outputs and a clean end on Ctrl-C.
 pub fn run_case(args: &RunArgs) -> Result<()> {
-    use crate::driver::{self, Outcome};
-    use std::io::IsTerminal;
-    use std::sync::atomic::{AtomicBool, Ordering};
-    use std::sync::Arc;
-
     let mut loaded = args.case.load()?;
     if let Some(mode) = args.mode {
         loaded.case.run.mode = match mode {
@@ -199,13 +221,64 @@ pub fn run_case(args: &RunArgs) -> Result<()> {
             ModeArg::Variational => crate::case::Mode::Variational,
         };
     }
-    let threads = args.threads.unwrap_or(loaded.case.solver.threads as usize);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building the thread pool")?;
     let directory = args
         .out
         .clone()
         .or_else(|| loaded.case.output.directory.as_ref().map(PathBuf::from))
         .unwrap_or_else(|| PathBuf::from("out").join(&loaded.case.run.name));
+    if !args.force {
+        if let Some(found) = RUN_FILES.iter().find(|f| directory.join(f).exists()) {
+            anyhow::bail!(
+                "{}: holds the output of an earlier run ({found}); refusing to overwrite it: choose another --out, `otm-var resume {}`, or pass --force",
+                directory.display(),
+                directory.display()
+            );
+        }
+    }
+    let identity = crate::io::checkpoint::RunIdentity {
+        case: std::path::absolute(&args.case.case).unwrap_or_else(|_| args.case.case.clone()),
+        level: args.case.level.clone(),
+        overrides: args.case.overrides.clone(),
+        mode: args.mode.map(|m| format!("{m:?}").to_lowercase()),
+        keep_going: args.keep_going,
+    };
+    let threads = args.threads.unwrap_or(loaded.case.solver.threads as usize);
+    session(&loaded, &directory, identity, None, threads, args.quiet)
+}
+
+/// `otm-var resume`: rebuild the case the run was started from, restore the checkpoint's state
+/// and continue, appending to the run's outputs.
+pub fn resume_run(args: &ResumeArgs) -> Result<()> {
+    let checkpoint = crate::io::checkpoint::read(&args.directory)?;
+    let identity = checkpoint.identity.clone();
+    let case =
+        CaseArgs { case: identity.case.clone(), overrides: identity.overrides.clone(), level: identity.level.clone() };
+    let mut loaded = case.load().context("reloading the run's case")?;
+    match identity.mode.as_deref() {
+        Some("explicit") => loaded.case.run.mode = crate::case::Mode::Explicit,
+        Some("variational") => loaded.case.run.mode = crate::case::Mode::Variational,
+        _ => {}
+    }
+    let threads = args.threads.unwrap_or(loaded.case.solver.threads as usize);
+    session(&loaded, &args.directory, identity, Some(checkpoint), threads, args.quiet)
+}
+
+/// One session of a run (fresh or resumed): thread pool, signal handling, progress, the run
+/// loop, and the one-line report.
+fn session(
+    loaded: &LoadedCase,
+    directory: &std::path::Path,
+    identity: crate::io::checkpoint::RunIdentity,
+    resume: Option<crate::io::checkpoint::Checkpoint>,
+    threads: usize,
+    quiet: bool,
+) -> Result<()> {
+    use crate::driver::{self, Outcome};
+    use std::io::IsTerminal;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building the thread pool")?;
     let interrupt = Arc::new(AtomicBool::new(false));
     {
         let flag = interrupt.clone();
@@ -214,10 +287,26 @@ pub fn run_case(args: &RunArgs) -> Result<()> {
         let _ = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed));
     }
     pool.install(|| -> Result<()> {
-        let mut sim = crate::simulation::Simulation::new(&loaded)?;
-        let mut writer = crate::io::output::OutputWriter::new(&directory, &loaded.case.output.fields)?;
+        let mut sim = crate::simulation::Simulation::new(loaded)?;
+        sim.settings.keep_going = identity.keep_going;
+        let fields = &loaded.case.output.fields;
+        let (mut writer, resume_state) = match resume {
+            Some(c) => {
+                c.simulation.restore(&mut sim)?;
+                let d = c.driver;
+                let writer = crate::io::output::OutputWriter::resume(
+                    directory,
+                    fields,
+                    d.history_rows,
+                    d.bodies_rows,
+                    d.frames.clone(),
+                )?;
+                (writer, Some(d))
+            }
+            None => (crate::io::output::OutputWriter::new(directory, fields)?, None),
+        };
         let end = loaded.case.run.end_time;
-        let terminal = std::io::stderr().is_terminal() && !args.quiet;
+        let terminal = std::io::stderr().is_terminal() && !quiet;
         let bar = terminal.then(|| {
             let bar = indicatif::ProgressBar::new(1000);
             bar.set_style(
@@ -227,14 +316,15 @@ pub fn run_case(args: &RunArgs) -> Result<()> {
             bar
         });
         let mut last_line = std::time::Instant::now();
-        if !args.quiet {
+        if !quiet {
             eprintln!(
-                "otm-var: {} ({} nodes, {} material points, {} threads) -> {}",
+                "otm-var: {} ({} nodes, {} material points, {} threads) -> {}{}",
                 loaded.case.run.name,
                 sim.nodes.len(),
                 sim.points.len(),
                 rayon::current_num_threads(),
-                directory.display()
+                directory.display(),
+                if resume_state.is_some() { format!(" (resumed at step {}, t = {:.6e} s)", sim.step, sim.time) } else { String::new() }
             );
         }
         let mut progress = |p: &driver::Progress| {
@@ -249,19 +339,26 @@ pub fn run_case(args: &RunArgs) -> Result<()> {
             if let Some(bar) = &bar {
                 bar.set_position((1000.0 * p.sim.time / end) as u64);
                 bar.set_message(line);
-            } else if !args.quiet && last_line.elapsed().as_secs_f64() > 10.0 {
+            } else if !quiet && last_line.elapsed().as_secs_f64() > 10.0 {
                 eprintln!("step {line} ({:.0}% in {:.0} s)", 100.0 * p.sim.time / end, p.wall_seconds);
                 last_line = std::time::Instant::now();
             }
         };
-        let result = driver::run(&mut sim, &mut writer, loaded.case.run.output_interval, &interrupt, &mut progress)?;
+        let control = driver::RunControl {
+            output_interval: loaded.case.run.output_interval,
+            checkpoint_interval: loaded.case.output.checkpoint_interval,
+            identity,
+            interrupt: &interrupt,
+            resume: resume_state,
+        };
+        let result = driver::run(&mut sim, &mut writer, control, &mut progress)?;
         if let Some(bar) = &bar {
             bar.finish_and_clear();
         }
         let rate = result.steps as f64 * sim.points.len() as f64 / result.wall_seconds.max(1e-9);
         match result.outcome {
             Outcome::Completed => {
-                if !args.quiet {
+                if !quiet {
                     eprintln!(
                         "otm-var: completed {} steps to t = {:.4e} s in {:.1} s ({:.3e} material-point-steps/s); relative energy error {:.3e}; outputs in {}",
                         result.steps,
@@ -275,12 +372,16 @@ pub fn run_case(args: &RunArgs) -> Result<()> {
                 Ok(())
             }
             Outcome::Interrupted => anyhow::bail!(
-                "interrupted at step {}, t = {:.6e} s: last frame and summary written to {}",
+                "interrupted at step {}, t = {:.6e} s: checkpoint, last frame and summary written to {} (continue with `otm-var resume {}`)",
                 sim.step,
                 sim.time,
+                directory.display(),
                 directory.display()
             ),
-            Outcome::Failed(e) => anyhow::bail!("numerical failure at {e} (final frame and summary written to {})", directory.display()),
+            Outcome::Failed(e) => anyhow::bail!(
+                "numerical failure at {e} (final frame marking the point, and summary, written to {})",
+                directory.display()
+            ),
         }
     })
 }

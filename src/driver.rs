@@ -1,6 +1,7 @@
 //! The run loop: step until the end time, write a history row every step and a frame every
 //! output interval, watch for interruption, and write the summary whatever happens.
 
+use crate::io::checkpoint::{self, Checkpoint, DriverState, RunIdentity, SimulationState};
 use crate::io::output::OutputWriter;
 use crate::simulation::{Diagnostics, Simulation, SolverError, StepReport};
 use anyhow::Result;
@@ -18,7 +19,7 @@ pub enum Outcome {
 }
 
 /// Running measures of conservation over a run.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Conservation {
     pub initial: Diagnostics,
     /// Largest `|E - E_0|` seen.
@@ -76,31 +77,86 @@ pub struct Progress<'a> {
 pub struct RunResult {
     pub outcome: Outcome,
     pub conservation: Conservation,
+    /// Wall time of this session (s).
     pub wall_seconds: f64,
+    /// Wall time including the sessions before a resume (s).
+    pub total_wall_seconds: f64,
+    /// Steps of this session.
     pub steps: u64,
+}
+
+/// How the run loop writes and when it stops.
+pub struct RunControl<'a> {
+    /// Simulated time between VTK frames.
+    pub output_interval: f64,
+    /// Simulated time between checkpoints (`None`: only on interruption).
+    pub checkpoint_interval: Option<f64>,
+    /// How the run was started (written into checkpoints).
+    pub identity: RunIdentity,
+    /// Set by the signal handler: checkpoint, summary, stop.
+    pub interrupt: &'a AtomicBool,
+    /// The bookkeeping of the checkpoint this run resumes from.
+    pub resume: Option<DriverState>,
 }
 
 /// Run `sim` to its end time, writing into `writer`.
 pub fn run(
     sim: &mut Simulation,
     writer: &mut OutputWriter,
-    output_interval: f64,
-    interrupt: &AtomicBool,
+    control: RunControl,
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<RunResult> {
     let start = Instant::now();
+    let output_interval = control.output_interval;
+    let (mut conservation, mut next_output, mut next_checkpoint, mut last_frame_time, wall_before, steps_before) =
+        match control.resume {
+            Some(state) => (
+                state.conservation,
+                state.next_output,
+                state.next_checkpoint,
+                state.last_frame_time,
+                state.wall_seconds,
+                state.steps,
+            ),
+            None => {
+                let d0 = sim.diagnostics();
+                let mut conservation = Conservation::new(sim, &d0);
+                conservation.record(&d0);
+                writer.history_row(sim, &d0, &StepReport::default());
+                writer.frame(sim, None)?;
+                let first_checkpoint = control.checkpoint_interval.unwrap_or(f64::INFINITY);
+                (conservation, output_interval, first_checkpoint, sim.time, 0.0, sim.step)
+            }
+        };
     let first_step = sim.step;
-    let d0 = sim.diagnostics();
-    let mut conservation = Conservation::new(sim, &d0);
-    conservation.record(&d0);
-    writer.history_row(sim, &d0, &StepReport::default());
-    writer.frame(sim)?;
+    let checkpoint = |sim: &Simulation,
+                      writer: &OutputWriter,
+                      conservation: &Conservation,
+                      next_output: f64,
+                      next_checkpoint: f64,
+                      last_frame_time: f64|
+     -> Result<()> {
+        // Tables first: on disk they then hold at least the checkpoint's rows (resume cuts
+        // the surplus).
+        writer.flush()?;
+        let driver = DriverState {
+            conservation: conservation.clone(),
+            next_output,
+            next_checkpoint,
+            last_frame_time,
+            history_rows: writer.history_rows(),
+            bodies_rows: writer.bodies_rows(),
+            frames: writer.frames().to_vec(),
+            wall_seconds: wall_before + start.elapsed().as_secs_f64(),
+            steps: steps_before,
+        };
+        let state = Checkpoint { identity: control.identity.clone(), simulation: SimulationState::of(sim), driver };
+        checkpoint::write(&writer.directory, &state)
+    };
     let end = sim.settings.end_time;
-    let mut next_output = output_interval;
-    let mut last_frame_time = sim.time;
     let mut outcome = Outcome::Completed;
     while sim.time < end * (1.0 - 1e-12) {
-        if interrupt.load(Ordering::Relaxed) {
+        if control.interrupt.load(Ordering::Relaxed) {
             outcome = Outcome::Interrupted;
             break;
         }
@@ -110,11 +166,18 @@ pub fn run(
                 conservation.record(&d);
                 writer.history_row(sim, &d, &report);
                 if sim.time >= next_output * (1.0 - 1e-9) {
-                    writer.frame(sim)?;
+                    writer.frame(sim, None)?;
                     last_frame_time = sim.time;
                     while next_output <= sim.time * (1.0 + 1e-9) {
                         next_output += output_interval;
                     }
+                }
+                if sim.time >= next_checkpoint * (1.0 - 1e-9) {
+                    let interval = control.checkpoint_interval.expect("finite only with an interval");
+                    while next_checkpoint <= sim.time * (1.0 + 1e-9) {
+                        next_checkpoint += interval;
+                    }
+                    checkpoint(sim, writer, &conservation, next_output, next_checkpoint, last_frame_time)?;
                 }
                 progress(&Progress {
                     sim,
@@ -129,11 +192,23 @@ pub fn run(
             }
         }
     }
-    if sim.time != last_frame_time || outcome != Outcome::Completed {
-        writer.frame(sim)?;
+    match &outcome {
+        Outcome::Failed(e) => writer.frame(sim, e.point)?,
+        Outcome::Interrupted => {
+            checkpoint(sim, writer, &conservation, next_output, next_checkpoint, last_frame_time)?;
+            writer.frame(sim, None)?;
+        }
+        Outcome::Completed if sim.time != last_frame_time => writer.frame(sim, None)?,
+        Outcome::Completed => {}
     }
     let wall_seconds = start.elapsed().as_secs_f64();
-    let result = RunResult { outcome, conservation, wall_seconds, steps: sim.step - first_step };
+    let result = RunResult {
+        outcome,
+        conservation,
+        wall_seconds,
+        total_wall_seconds: wall_before + wall_seconds,
+        steps: sim.step - first_step,
+    };
     writer.summary(&summary(sim, &result))?;
     Ok(result)
 }
@@ -147,7 +222,7 @@ pub fn summary(sim: &Simulation, r: &RunResult) -> toml::Table {
         Outcome::Failed(e) => format!("failed: {e}"),
     };
     t.insert("status".into(), status.into());
-    t.insert("wall_time".into(), r.wall_seconds.into());
+    t.insert("wall_time".into(), r.total_wall_seconds.into());
     t.insert("steps".into(), (sim.step as i64).into());
     t.insert("material_points".into(), (sim.points.len() as i64).into());
     t.insert("nodes".into(), (sim.nodes.len() as i64).into());
@@ -156,6 +231,7 @@ pub fn summary(sim: &Simulation, r: &RunResult) -> toml::Table {
     t.insert("final_time".into(), sim.time.into());
     t.insert("relative_energy_error".into(), r.conservation.relative_energy_error().into());
     t.insert("relative_momentum_error".into(), r.conservation.relative_momentum_error().into());
+    t.insert("kept_going_failures".into(), (sim.kept_going_total as i64).into());
     let mut bodies = toml::Table::new();
     for b in 0..sim.bodies.len() {
         let (mass, com, v, failed) = sim.body_summary(b);

@@ -24,6 +24,9 @@ use crate::state::MaterialPoints;
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
+/// Above one hot point in this many, every point that can fail is evaluated.
+const HOT_FRACTION_FOR_ALL: usize = 8;
+
 /// Eigenerosion settings resolved from the case.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Eigenerosion {
@@ -94,18 +97,23 @@ impl Eigenerosion {
         if hot.is_empty() {
             return FailureCheck::default();
         }
-        let hot_index = CellList::new(&hot.iter().map(|&q| points.position[q]).collect::<Vec<_>>(), eps);
-        let near_hot = |p: usize, buffer: &mut Vec<(u32, f64)>| {
-            buffer.clear();
-            hot_index.within(&points.position[p], eps, buffer);
-            buffer.iter().any(|&(k, _)| points.body[hot[k as usize]] == points.body[p])
+        let candidates: Vec<usize> = if hot.len() * HOT_FRACTION_FOR_ALL > n {
+            // Hot almost everywhere: the bound would spare little and cost a search.
+            (0..n).into_par_iter().filter(|&p| can_fail(p)).collect()
+        } else {
+            let hot_index = CellList::new(&hot.iter().map(|&q| points.position[q]).collect::<Vec<_>>(), eps);
+            let near_hot = |p: usize, buffer: &mut Vec<(u32, f64)>| {
+                buffer.clear();
+                hot_index.within(&points.position[p], eps, buffer);
+                buffer.iter().any(|&(k, _)| points.body[hot[k as usize]] == points.body[p])
+            };
+            (0..n)
+                .into_par_iter()
+                .filter(|&p| can_fail(p))
+                .map_init(Vec::new, |buffer, p| near_hot(p, buffer).then_some(p))
+                .flatten()
+                .collect()
         };
-        let candidates: Vec<usize> = (0..n)
-            .into_par_iter()
-            .filter(|&p| can_fail(p))
-            .map_init(Vec::new, |buffer, p| near_hot(p, buffer).then_some(p))
-            .flatten()
-            .collect();
         // Every point within eps of a candidate, indexed once.
         let (lo, hi) = candidates
             .iter()
@@ -120,14 +128,16 @@ impl Eigenerosion {
                 (0..3).all(|i| x[i] >= lo[i] && x[i] <= hi[i])
             })
             .collect();
-        let region_index = CellList::new(&region.iter().map(|&q| points.position[q]).collect::<Vec<_>>(), eps);
+        // Cells of eps/2: a ball query scans 125 small cells instead of 27 large ones, about
+        // half the distance tests.
+        let region_index = CellList::new(&region.iter().map(|&q| points.position[q]).collect::<Vec<_>>(), 0.5 * eps);
         let ratios: Vec<(f64, f64)> = candidates
             .par_iter()
             .map_init(Vec::new, |buffer, &p| {
                 buffer.clear();
+                // The traversal order is a function of the positions alone: the sum is
+                // deterministic without sorting.
                 region_index.within(&points.position[p], eps, buffer);
-                // Sorted so that the sum does not depend on the cell layout.
-                buffer.sort_unstable_by_key(|&(k, _)| k);
                 let (mut mass, mut energy) = (0.0, 0.0);
                 for &(k, _) in buffer.iter() {
                     let q = region[k as usize];

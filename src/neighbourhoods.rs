@@ -154,7 +154,7 @@ pub struct NeighbourQuery<'a> {
 }
 
 /// Material-point -> node pairs (CSR), and their node -> pair transpose.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Neighbourhoods {
     /// Pairs of material point p are `point_offsets[p]..point_offsets[p + 1]`.
     pub point_offsets: Vec<u32>,
@@ -170,7 +170,7 @@ pub struct Neighbourhoods {
 pub const SCATTER_CHUNK: usize = 2048;
 
 /// Consecutive material points and the range of nodes their neighbourhoods touch.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct ScatterChunk {
     pub points: std::ops::Range<usize>,
     pub nodes: std::ops::Range<usize>,

@@ -69,7 +69,7 @@ pub fn scaled_neighbourhood_radius(gamma: f64, cutoff_tolerance: f64) -> f64 {
 /// Why an LME evaluation failed.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum LmeError {
-    #[error("no neighbour nodes")]
+    #[error("no neighbour nodes: the material point left every neighbourhood")]
     NoNodes,
     #[error("max-ent Newton did not converge: |r|/h = {residual:.3e} after {iterations} iterations (the point is probably outside the convex hull of its nodes)")]
     NotConverged { residual: f64, iterations: usize },

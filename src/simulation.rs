@@ -27,6 +27,9 @@ pub const PROJECTION_MAX_ITERATIONS: usize = 10;
 /// much, which must not throw the exact transfer away.
 pub const TRANSFER_ENERGY_SLACK: f64 = 1e-6;
 
+/// A step below this fraction of the end time is a collapse (the run could not finish).
+pub const MIN_STEP_FRACTION: f64 = 1e-12;
+
 /// Solver settings resolved from the case.
 #[derive(Clone, Debug)]
 pub struct Settings {
@@ -45,6 +48,9 @@ pub struct Settings {
     pub velocity_transfer: VelocityTransfer,
     /// Eigenerosion (METHOD.md section 6), when the case has a fracture model.
     pub fracture: Option<Eigenerosion>,
+    /// `--keep-going`: a material point whose constitutive update fails (det F <= 0,
+    /// non-finite values, no plastic return) is failed instead of stopping the run.
+    pub keep_going: bool,
 }
 
 /// A numerical failure, located: step, time, body, material point and cause.
@@ -70,7 +76,7 @@ impl fmt::Display for SolverError {
 impl std::error::Error for SolverError {}
 
 /// What one step did.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StepReport {
     pub dt: f64,
     /// The material point that limits the stable step (cfl rule).
@@ -87,10 +93,12 @@ pub struct StepReport {
     pub failures: usize,
     /// Material points interpolating from their own body only (see `ShapeFunctions`).
     pub contact_fallbacks: usize,
+    /// Material points failed by `--keep-going` in this step.
+    pub kept_going: usize,
 }
 
 /// Accumulated wall time per stage of the step (s), in the order of the recipe.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StageTimes {
     pub kinematics: f64,
     pub constitutive: f64,
@@ -115,7 +123,7 @@ impl StageTimes {
 }
 
 /// Energies and momenta of the whole system at one instant.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Diagnostics {
     pub kinetic_energy: f64,
     pub internal_energy: f64,
@@ -150,6 +158,8 @@ pub struct Simulation {
     pub timings: StageTimes,
     /// Weight of the projection in the last velocity transfer (1 = pure projection).
     pub last_transfer_blend: f64,
+    /// Material points failed by `--keep-going` since t = 0.
+    pub kept_going_total: u64,
 }
 
 /// A body-level error while setting up: the case error it maps to.
@@ -187,6 +197,7 @@ impl Simulation {
             end_time: case.run.end_time,
             velocity_transfer: s.velocity_transfer,
             fracture: Eigenerosion::from_case(case),
+            keep_going: false,
         };
         if settings.mode == Mode::Variational {
             anyhow::bail!("{}: --mode variational is not available yet: the variational Newton integrator is being built; use --mode explicit", loaded.path.display());
@@ -251,6 +262,7 @@ impl Simulation {
             last: StepReport::default(),
             timings: StageTimes::default(),
             last_transfer_blend: 1.0,
+            kept_going_total: 0,
         };
         sim.shape = sim.build_shape_functions()?;
         sim.nodes.mass = sim.shape.gather_scalar(&sim.points.mass, n_nodes);
@@ -316,6 +328,7 @@ impl Simulation {
             contact_radius: self.settings.contact_radius,
             lme_tolerance: self.settings.lme_tolerance,
             backend: self.settings.backend,
+            keep_going: self.settings.keep_going,
         };
         let mut multiplier = std::mem::take(&mut self.points.multiplier);
         let result = ShapeFunctions::reconnect(&connectivity, &self.settings.lme, &mut multiplier);
@@ -366,30 +379,57 @@ impl Simulation {
         self.nodes.force = internal.iter().zip(&self.nodes.external_force).map(|(fi, fe)| fi + fe).collect();
     }
 
-    /// Constitutive updates at trial deformation gradients (nothing is committed).
-    fn constitutive_updates(&self, deformation: &[Matrix3<f64>], h: f64) -> Result<Vec<Update>, SolverError> {
+    /// Constitutive updates at trial deformation gradients (nothing is committed), and the
+    /// points that `--keep-going` fails because their update failed.
+    fn constitutive_updates(
+        &self,
+        deformation: &[Matrix3<f64>],
+        h: f64,
+    ) -> Result<(Vec<Update>, Vec<usize>), SolverError> {
         let p = &self.points;
+        // A failed point carries no stress and its state no longer evolves.
+        let inert = |i: usize| Update {
+            first_piola: Matrix3::zeros(),
+            cauchy: Matrix3::zeros(),
+            state: p.internal[i],
+            stored_energy: 0.0,
+            dissipated_energy: 0.0,
+            plastic_power: 0.0,
+            wave_speed: p.wave_speed[i],
+        };
         let results: Vec<Result<Update, (usize, String)>> = (0..p.len())
             .into_par_iter()
             .map(|i| {
                 if p.failed[i] {
-                    // A failed point carries no stress and its state no longer evolves.
-                    return Ok(Update {
-                        first_piola: Matrix3::zeros(),
-                        cauchy: Matrix3::zeros(),
-                        state: p.internal[i],
-                        stored_energy: 0.0,
-                        dissipated_energy: 0.0,
-                        plastic_power: 0.0,
-                        wave_speed: p.wave_speed[i],
-                    });
+                    return Ok(inert(i));
                 }
-                self.materials[p.material[i] as usize]
+                if !deformation[i].iter().all(|c| c.is_finite()) {
+                    return Err((i, "non-finite deformation gradient (NaN or infinite nodal positions)".into()));
+                }
+                let update = self.materials[p.material[i] as usize]
                     .update(&deformation[i], &p.internal[i], h)
-                    .map_err(|e| (i, e.to_string()))
+                    .map_err(|e| (i, e.to_string()))?;
+                let finite = update.first_piola.iter().all(|c| c.is_finite()) && update.stored_energy.is_finite();
+                if finite {
+                    Ok(update)
+                } else {
+                    Err((i, "non-finite stress or energy from the constitutive update".into()))
+                }
             })
             .collect();
-        results.into_iter().collect::<Result<Vec<_>, _>>().map_err(|(i, cause)| self.error(Some(i), cause))
+        let mut updates = Vec::with_capacity(results.len());
+        let mut kept_going = Vec::new();
+        for (i, r) in results.into_iter().enumerate() {
+            match r {
+                Ok(u) => updates.push(u),
+                Err(_) if self.settings.keep_going => {
+                    kept_going.push(i);
+                    updates.push(inert(i));
+                }
+                Err((i, cause)) => return Err(self.error(Some(i), cause)),
+            }
+        }
+        Ok((updates, kept_going))
     }
 
     fn step_size(&self) -> Result<(f64, usize), SolverError> {
@@ -401,9 +441,15 @@ impl Simulation {
             _ if limiting == usize::MAX && self.last.dt > 0.0 => self.last.dt,
             _ => stable,
         };
-        if !(h.is_finite() && h > 0.0) {
+        if !(h.is_finite() && h > MIN_STEP_FRACTION * self.settings.end_time) {
             let point = (limiting != usize::MAX).then_some(limiting);
-            return Err(self.error(point, format!("time step collapsed to {h:e} s")));
+            return Err(self.error(
+                point,
+                format!(
+                    "time step collapsed to {h:e} s (below {MIN_STEP_FRACTION:e} of the end time: more than 1e12 steps to go){}",
+                    point.map(|p| format!("; wave speed {:.3e} m/s, det F {:.3e}", self.points.wave_speed[p], self.points.deformation[p].determinant())).unwrap_or_default()
+                ),
+            ));
         }
         // Land exactly on the end time.
         let remaining = self.settings.end_time - self.time;
@@ -439,7 +485,7 @@ impl Simulation {
         let deformation: Vec<Matrix3<f64>> =
             step_gradient.par_iter().zip(&self.points.deformation_at_reconnection).map(|(g, fr)| g * fr).collect();
         let t_kinematics = clock.elapsed().as_secs_f64();
-        let updates = self.constitutive_updates(&deformation, h)?;
+        let (updates, kept_going) = self.constitutive_updates(&deformation, h)?;
         let t_constitutive = clock.elapsed().as_secs_f64();
 
         // p_{k+1} = D2 L_k: m v_{k+1} = m (x_{k+1} - x_k) / h + h w_1 f(x_{k+1}).
@@ -504,13 +550,15 @@ impl Simulation {
         self.time += h;
 
         let reconnect = self.settings.reconnect_every > 0 && self.step % self.settings.reconnect_every == 0;
-        let (mut lme_iterations, mut projection_iterations) = (0, 0);
+        let (mut lme_iterations, mut projection_iterations, mut orphan_count) = (0, 0, 0);
         let t_commit = clock.elapsed().as_secs_f64();
         self.timings.kinematics += t_kinematics + (t_commit - t_forces);
         self.timings.constitutive += t_constitutive - t_kinematics;
         self.timings.forces += t_forces - t_constitutive;
 
         // Failure check on the committed state (METHOD.md section 6).
+        fail_points(&mut self.points, &kept_going);
+        self.kept_going_total += kept_going.len() as u64;
         let failures = match &self.settings.fracture {
             Some(erosion) => {
                 let check = erosion.check(&self.points);
@@ -521,7 +569,7 @@ impl Simulation {
         };
         let t_fracture = clock.elapsed().as_secs_f64();
         self.timings.fracture += t_fracture - t_commit;
-        if failures > 0 && !reconnect {
+        if (failures > 0 || !kept_going.is_empty()) && !reconnect {
             // The failed points' stresses leave the nodal forces of the next step.
             self.update_forces_after_reconnection();
         }
@@ -530,6 +578,10 @@ impl Simulation {
         if reconnect {
             let (kinetic_before, momentum_before, angular_before) = self.nodal_kinetics();
             self.shape = self.build_shape_functions()?;
+            let orphans = std::mem::take(&mut self.shape.orphans);
+            fail_points(&mut self.points, &orphans);
+            self.kept_going_total += orphans.len() as u64;
+            orphan_count = orphans.len();
             lme_iterations = self.shape.newton_iterations;
             self.points.deformation_at_reconnection.clone_from(&self.points.deformation);
             self.nodes.mass = self.shape.gather_scalar(&self.points.mass, n);
@@ -553,6 +605,7 @@ impl Simulation {
             reconnected: reconnect,
             failures,
             contact_fallbacks: if reconnect { self.shape.contact_fallbacks } else { 0 },
+            kept_going: kept_going.len() + orphan_count,
         };
         Ok(self.last)
     }

@@ -9,7 +9,7 @@ use nalgebra::{Matrix3, Vector3};
 use variational::InternalState;
 
 /// Nodes: they carry the motion.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Nodes {
     pub position: Vec<Vector3<f64>>,
     pub reference_position: Vec<Vector3<f64>>,
@@ -35,7 +35,7 @@ impl Nodes {
 }
 
 /// Material points: they carry mass, volume, deformation and all internal state.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MaterialPoints {
     pub position: Vec<Vector3<f64>>,
     pub reference_position: Vec<Vector3<f64>>,

@@ -2,6 +2,7 @@
 //! Nothing written is ever left half-written: data go to a temporary file in the same
 //! directory, which is flushed, synced and renamed over the target.
 
+pub mod checkpoint;
 pub mod output;
 pub mod vtk;
 
@@ -21,5 +22,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     }
     std::fs::rename(&tmp, path).inspect_err(|_| {
         let _ = std::fs::remove_file(&tmp);
-    })
+    })?;
+    // The rename itself is durable only once the directory is synced.
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
 }

@@ -20,6 +20,8 @@ pub struct OutputWriter {
     fields: Vec<String>,
     history: String,
     bodies: String,
+    history_rows: usize,
+    bodies_rows: usize,
     frames: Vec<(f64, usize, String)>,
 }
 
@@ -33,12 +35,65 @@ impl OutputWriter {
             fields: fields.to_vec(),
             history: format!("{HISTORY_HEADER}\n"),
             bodies: format!("{BODIES_HEADER}\n"),
+            history_rows: 0,
+            bodies_rows: 0,
             frames: Vec::new(),
         })
     }
 
+    /// Continue the outputs of `directory` from a checkpoint: the tables keep their first
+    /// `history_rows` and `bodies_rows` data rows (rows written after the checkpoint by the
+    /// interrupted run are dropped, so the resumed run neither repeats nor skips a row), and
+    /// the VTK series continues after `frames`.
+    pub fn resume(
+        directory: &Path,
+        fields: &[String],
+        history_rows: usize,
+        bodies_rows: usize,
+        frames: Vec<(f64, usize, String)>,
+    ) -> Result<Self> {
+        let table = |name: &str, header: &str, rows: usize| -> Result<String> {
+            let path = directory.join(name);
+            let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+            let mut lines = text.lines();
+            if lines.next() != Some(header) {
+                anyhow::bail!("{}: not the table this run wrote (header differs)", path.display());
+            }
+            let kept: Vec<&str> = lines.take(rows).collect();
+            if kept.len() != rows {
+                anyhow::bail!("{}: {} rows, the checkpoint needs {rows}", path.display(), kept.len());
+            }
+            Ok(std::iter::once(header).chain(kept).map(|l| format!("{l}\n")).collect())
+        };
+        Ok(Self {
+            directory: directory.to_path_buf(),
+            fields: fields.to_vec(),
+            history: table("history.csv", HISTORY_HEADER, history_rows)?,
+            bodies: table("bodies.csv", BODIES_HEADER, bodies_rows)?,
+            history_rows,
+            bodies_rows,
+            frames,
+        })
+    }
+
+    /// Data rows of history.csv so far.
+    pub fn history_rows(&self) -> usize {
+        self.history_rows
+    }
+
+    /// Data rows of bodies.csv so far.
+    pub fn bodies_rows(&self) -> usize {
+        self.bodies_rows
+    }
+
+    /// The frames of the VTK series: (time, part, file).
+    pub fn frames(&self) -> &[(f64, usize, String)] {
+        &self.frames
+    }
+
     /// Append the history row of the current state.
     pub fn history_row(&mut self, sim: &Simulation, d: &Diagnostics, report: &StepReport) {
+        self.history_rows += 1;
         let _ = writeln!(
             self.history,
             "{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{},{:.17e},{},{},{},{},{}",
@@ -66,10 +121,13 @@ impl OutputWriter {
         );
     }
 
-    /// Write a VTK frame (points and nodes), the bodies rows, and flush the tables.
-    pub fn frame(&mut self, sim: &Simulation) -> Result<()> {
+    /// Write a VTK frame (points and nodes), the bodies rows, and flush the tables. With an
+    /// `offending` material point (a numerical failure), the frame marks it in the field
+    /// `offending`.
+    pub fn frame(&mut self, sim: &Simulation, offending: Option<usize>) -> Result<()> {
         let index = self.frames.len() / 2;
         for b in 0..sim.bodies.len() {
+            self.bodies_rows += 1;
             let (mass, com, v, failed) = sim.body_summary(b);
             let _ = writeln!(
                 self.bodies,
@@ -113,6 +171,13 @@ impl OutputWriter {
         }
         if want("energy") {
             fields.push(("energy", Field::Scalar(&energy)));
+        }
+        let marked: Vec<i32> = match offending {
+            Some(point) => (0..p.len()).map(|i| (i == point) as i32).collect(),
+            None => Vec::new(),
+        };
+        if offending.is_some() {
+            fields.push(("offending", Field::Integer(&marked)));
         }
         let points_file = format!("vtk/points_{index:06}.vtu");
         self.write(&points_file, &point_cloud(&p.position, &fields))?;

@@ -30,7 +30,7 @@ pub type Tangent = SMatrix<f64, 9, 9>;
 
 /// Internal variables a material point carries between steps (all models share one layout,
 /// so that the solver can store them as flat arrays; elastic models leave them untouched).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InternalState {
     /// Plastic part of the deformation gradient, `F = F^e F^p`, `det F^p = 1`.
     pub plastic_deformation: Matrix3<f64>,

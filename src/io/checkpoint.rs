@@ -1,0 +1,150 @@
+//! Checkpoints: the complete state of a run (nodes, material points with all internal state,
+//! shape functions, step counters, time-step state, the run loop's bookkeeping) in one binary
+//! file, `checkpoint/state.bin`, written atomically (temporary file, fsync, rename, directory
+//! fsync): the previous checkpoint stays in place until the new one is complete.
+//!
+//! Nothing is recomputed on resume, so a resumed run is bit-identical to the uninterrupted one
+//! (the shape functions in particular are stored: re-evaluating them from the warm-start
+//! multipliers would differ in the last bits). The format is postcard (serde); `FORMAT`
+//! changes whenever the layout does.
+
+use super::write_atomic;
+use crate::action::ShapeFunctions;
+use crate::driver::Conservation;
+use crate::simulation::{Simulation, StageTimes, StepReport};
+use crate::state::{MaterialPoints, Nodes};
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Layout version of `state.bin`.
+pub const FORMAT: u32 = 1;
+/// The checkpoint directory inside a run's output directory.
+pub const DIRECTORY: &str = "checkpoint";
+const FILE: &str = "state.bin";
+const MAGIC: &[u8; 8] = b"OTMVARCK";
+
+/// How the run was started: enough to rebuild everything that is not state (materials,
+/// settings, boundary conditions) from the case.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunIdentity {
+    /// The case file (absolute).
+    pub case: PathBuf,
+    pub level: Option<String>,
+    /// `--set` overrides as given (`PATH=VALUE`).
+    pub overrides: Vec<String>,
+    /// `--mode`, when given.
+    pub mode: Option<String>,
+    /// `--keep-going`.
+    pub keep_going: bool,
+}
+
+/// The simulation's state.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimulationState {
+    pub step: u64,
+    pub time: f64,
+    pub external_work: f64,
+    pub last: StepReport,
+    pub timings: StageTimes,
+    pub last_transfer_blend: f64,
+    pub kept_going_total: u64,
+    pub nodes: Nodes,
+    pub points: MaterialPoints,
+    pub shape: ShapeFunctions,
+}
+
+/// The run loop's bookkeeping at the checkpoint.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct DriverState {
+    pub conservation: Conservation,
+    pub next_output: f64,
+    pub next_checkpoint: f64,
+    pub last_frame_time: f64,
+    /// Data rows of history.csv and bodies.csv written up to the checkpoint.
+    pub history_rows: usize,
+    pub bodies_rows: usize,
+    /// The VTK frames listed in run.pvd: (time, part, file).
+    pub frames: Vec<(f64, usize, String)>,
+    /// Wall time of the run before this session (s).
+    pub wall_seconds: f64,
+    /// Steps before this session began.
+    pub steps: u64,
+}
+
+/// Everything a checkpoint holds.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Checkpoint {
+    pub identity: RunIdentity,
+    pub simulation: SimulationState,
+    pub driver: DriverState,
+}
+
+impl SimulationState {
+    pub fn of(sim: &Simulation) -> Self {
+        Self {
+            step: sim.step,
+            time: sim.time,
+            external_work: sim.external_work,
+            last: sim.last,
+            timings: sim.timings,
+            last_transfer_blend: sim.last_transfer_blend,
+            kept_going_total: sim.kept_going_total,
+            nodes: sim.nodes.clone(),
+            points: sim.points.clone(),
+            shape: sim.shape.clone(),
+        }
+    }
+
+    /// Put this state into a simulation built from the same case; the array sizes must match.
+    pub fn restore(self, sim: &mut Simulation) -> Result<()> {
+        if self.nodes.len() != sim.nodes.len() || self.points.len() != sim.points.len() {
+            bail!(
+                "the checkpoint has {} nodes and {} material points, the case now gives {} and {}: the case file changed since the run started",
+                self.nodes.len(),
+                self.points.len(),
+                sim.nodes.len(),
+                sim.points.len()
+            );
+        }
+        sim.step = self.step;
+        sim.time = self.time;
+        sim.external_work = self.external_work;
+        sim.last = self.last;
+        sim.timings = self.timings;
+        sim.last_transfer_blend = self.last_transfer_blend;
+        sim.kept_going_total = self.kept_going_total;
+        sim.nodes = self.nodes;
+        sim.points = self.points;
+        sim.shape = self.shape;
+        Ok(())
+    }
+}
+
+/// Path of the checkpoint file of an output directory.
+pub fn path(directory: &Path) -> PathBuf {
+    directory.join(DIRECTORY).join(FILE)
+}
+
+/// Write atomically; the previous checkpoint is replaced only once this one is on disk.
+pub fn write(directory: &Path, checkpoint: &Checkpoint) -> Result<()> {
+    let mut bytes = MAGIC.to_vec();
+    bytes.extend_from_slice(&FORMAT.to_le_bytes());
+    bytes.extend(postcard::to_stdvec(checkpoint).context("serialising the checkpoint")?);
+    let file = path(directory);
+    write_atomic(&file, &bytes).with_context(|| format!("{}: cannot write the checkpoint", file.display()))
+}
+
+/// Read the checkpoint of an output directory.
+pub fn read(directory: &Path) -> Result<Checkpoint> {
+    let file = path(directory);
+    let bytes = std::fs::read(&file).with_context(|| format!("{}: no checkpoint to resume from", file.display()))?;
+    if bytes.len() < 12 || &bytes[..8] != MAGIC {
+        bail!("{}: not an otm-var checkpoint", file.display());
+    }
+    let format = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if format != FORMAT {
+        bail!("{}: checkpoint format {format}, this otm-var reads format {FORMAT}", file.display());
+    }
+    postcard::from_bytes(&bytes[12..]).with_context(|| format!("{}: corrupt checkpoint", file.display()))
+}

@@ -1,0 +1,287 @@
+//! Reliability through the binary: checkpoints and bit-identical resume after SIGKILL and
+//! SIGTERM, located numerical failures with a final frame, overwrite refusal, absurd sizes.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output};
+use std::time::{Duration, Instant};
+
+fn otm() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_otm-var"))
+}
+
+fn case(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/verification").join(name)
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("otm-reliability-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// The pre-cracked plate (a fracturing run: failed points are part of the state), with a
+/// checkpoint every 5 us of its 45 us: about 900 steps, 2 s here.
+fn griffith_run(out: &Path) -> Command {
+    let mut c = otm();
+    c.arg("run")
+        .arg(case("griffith-plate.toml"))
+        .args(["--level", "coarse", "--quiet", "--set", "output.checkpoint_interval=5e-6", "--out"])
+        .arg(out);
+    c
+}
+
+fn wait_for(path: &Path, child: &mut Child) {
+    let start = Instant::now();
+    while !path.exists() {
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before {} appeared", path.display());
+        assert!(start.elapsed() < Duration::from_secs(120), "{} did not appear", path.display());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn signal(child: &Child, name: &str) {
+    assert!(Command::new("kill").args([name, &child.id().to_string()]).status().unwrap().success());
+}
+
+fn resume(out: &Path) -> Output {
+    otm().arg("resume").arg(out).arg("--quiet").output().unwrap()
+}
+
+/// Every output that does not hold a wall time: the tables, the collection and each frame.
+fn outputs(out: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files = vec!["history.csv".to_string(), "bodies.csv".to_string(), "run.pvd".to_string()];
+    let pvd = std::fs::read_to_string(out.join("run.pvd")).unwrap();
+    files.extend(pvd.split("file=\"").skip(1).map(|s| s.split('"').next().unwrap().to_string()));
+    files.into_iter().map(|f| (f.clone(), std::fs::read(out.join(&f)).unwrap())).collect()
+}
+
+fn summary(out: &Path) -> toml::Table {
+    std::fs::read_to_string(out.join("summary.toml")).unwrap().parse().unwrap()
+}
+
+fn assert_same_run(reference: &Path, resumed: &Path) {
+    let (a, b) = (outputs(reference), outputs(resumed));
+    assert_eq!(a.len(), b.len(), "frame count differs");
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{name} differs between the uninterrupted and the resumed run");
+    }
+    let (sa, sb) = (summary(reference), summary(resumed));
+    for key in ["steps", "final_time", "relative_energy_error", "relative_momentum_error", "bodies"] {
+        assert_eq!(sa[key], sb[key], "summary `{key}` differs");
+    }
+    assert_eq!(sb["status"].as_str(), Some("completed"));
+}
+
+#[test]
+fn sigkill_then_resume_is_bit_identical_to_the_uninterrupted_run() {
+    let reference = scratch("reference");
+    assert!(griffith_run(&reference).status().unwrap().success());
+    let killed = scratch("killed");
+    let mut child = griffith_run(&killed).spawn().unwrap();
+    wait_for(&killed.join("checkpoint/state.bin"), &mut child);
+    signal(&child, "-KILL");
+    child.wait().unwrap();
+    assert!(!summary_exists(&killed) || summary(&killed)["status"].as_str() != Some("completed"));
+    let r = resume(&killed);
+    assert!(r.status.success(), "resume failed: {}", String::from_utf8_lossy(&r.stderr));
+    assert_same_run(&reference, &killed);
+}
+
+fn summary_exists(out: &Path) -> bool {
+    out.join("summary.toml").exists()
+}
+
+#[test]
+fn sigterm_writes_checkpoint_and_summary_and_resume_completes() {
+    let reference = scratch("reference-term");
+    assert!(griffith_run(&reference).status().unwrap().success());
+    let out = scratch("term");
+    // No periodic checkpoints: the one written on SIGTERM is the only one.
+    let mut child = otm()
+        .arg("run")
+        .arg(case("griffith-plate.toml"))
+        .args(["--level", "coarse", "--quiet", "--out"])
+        .arg(&out)
+        .spawn()
+        .unwrap();
+    wait_for(&out.join("run.pvd"), &mut child);
+    std::thread::sleep(Duration::from_millis(400));
+    signal(&child, "-TERM");
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(1), "an interrupted run exits non-zero");
+    let s = summary(&out);
+    assert_eq!(s["status"].as_str(), Some("interrupted"));
+    let t = s["final_time"].as_float().unwrap();
+    assert!(t > 0.0 && t < 45e-6, "interrupted at {t}");
+    assert!(out.join("checkpoint/state.bin").exists(), "SIGTERM must write a checkpoint");
+    let r = resume(&out);
+    assert!(r.status.success(), "resume failed: {}", String::from_utf8_lossy(&r.stderr));
+    assert_same_run(&reference, &out);
+}
+
+#[test]
+fn a_run_refuses_to_overwrite_an_earlier_run_without_force() {
+    let out = scratch("overwrite");
+    let run = |extra: &[&str]| {
+        otm()
+            .arg("run")
+            .arg(case("bar-impact.toml"))
+            .args(["--quiet", "--set", "run.end_time=2e-7", "--out"])
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    assert!(run(&[]).status.success());
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    let second = run(&[]);
+    assert_eq!(second.status.code(), Some(1));
+    let message = String::from_utf8_lossy(&second.stderr);
+    assert!(message.contains("refusing to overwrite") && message.contains("--force"), "{message}");
+    assert!(run(&["--force"]).status.success());
+    assert_eq!(std::fs::read_to_string(out.join("notes.txt")).unwrap(), "mine", "a file we did not create survives");
+}
+
+#[test]
+fn absurd_sizes_are_refused_before_allocating_with_the_estimate() {
+    let out = scratch("absurd");
+    let r = otm()
+        .arg("run")
+        .arg(case("bar-impact.toml"))
+        .args(["--quiet", "--set", "bodies.left.spacing=1e-9", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(1));
+    let message = String::from_utf8_lossy(&r.stderr);
+    assert!(message.contains("bodies[0].spacing") && message.contains("material points"), "{message}");
+    assert!(!out.exists(), "nothing is written for a refused case");
+}
+
+/// Run a crafted case; it must fail with a located one-line message naming `cause`, exit 1,
+/// and leave a final frame that marks the offending material point.
+fn provoke(name: &str, args: &[&str], cause: &str) {
+    let out = scratch(name);
+    let r =
+        otm().arg("run").arg(case("bar-impact.toml")).args(["--quiet", "--out"]).arg(&out).args(args).output().unwrap();
+    let message = String::from_utf8_lossy(&r.stderr).to_string();
+    assert_eq!(r.status.code(), Some(1), "{name}: {message}");
+    assert_eq!(message.trim().lines().count(), 1, "{name}: one line: {message}");
+    for part in ["numerical failure at step", "t = ", "body `", "material point", cause] {
+        assert!(message.contains(part), "{name}: `{part}` missing from: {message}");
+    }
+    let pvd = std::fs::read_to_string(out.join("run.pvd")).unwrap();
+    let files: Vec<&str> = pvd.split("file=\"").skip(1).map(|s| s.split('"').next().unwrap()).collect();
+    let last = files.iter().rev().find(|f| f.contains("points")).unwrap();
+    let frame = std::fs::read(out.join(last)).unwrap();
+    assert!(String::from_utf8_lossy(&frame).contains("Name=\"offending\""), "{name}: the final frame marks the point");
+    assert_eq!(summary(&out)["status"].as_str().map(|s| s.starts_with("failed")), Some(true));
+}
+
+#[test]
+fn inverted_deformation_is_located() {
+    // A fixed step 50x the stable one: the impact inverts material points at once.
+    provoke(
+        "detf",
+        &[
+            "--set",
+            "solver.time_step=\"fixed\"",
+            "--set",
+            "solver.dt=2e-6",
+            "--set",
+            "bodies.left.velocity=[3000.0,0.0,0.0]",
+        ],
+        "det F",
+    );
+}
+
+#[test]
+fn non_finite_state_is_located() {
+    provoke("nan", &["--set", "bodies.left.velocity=[1e308,0.0,0.0]"], "non-finite");
+}
+
+/// Under --keep-going the inverted points of a step 5x the stable one are failed, until the
+/// cloud is so scrambled that a material point leaves every neighbourhood.
+#[test]
+fn a_point_leaving_every_neighbourhood_is_located() {
+    provoke(
+        "orphan",
+        &[
+            "--keep-going",
+            "--set",
+            "solver.time_step=\"fixed\"",
+            "--set",
+            "solver.dt=1.2e-7",
+            "--set",
+            "bodies.left.velocity=[3000.0,0.0,0.0]",
+        ],
+        "left every neighbourhood",
+    );
+}
+
+/// Under --keep-going, a step 80x the stable one leaves points outside the hull of their
+/// nodes: max-ent has no solution.
+#[test]
+fn max_ent_non_convergence_is_located() {
+    provoke(
+        "lme",
+        &[
+            "--keep-going",
+            "--set",
+            "run.end_time=4e-6",
+            "--set",
+            "solver.time_step=\"fixed\"",
+            "--set",
+            "solver.dt=2e-6",
+            "--set",
+            "bodies.left.velocity=[3000.0,0.0,0.0]",
+        ],
+        "max-ent Newton did not converge",
+    );
+}
+
+#[test]
+fn step_size_collapse_is_located() {
+    provoke("collapse", &["--set", "materials.steel.youngs_modulus=1e40"], "time step collapsed");
+}
+
+/// A crafted state: one node of the bar pushed twenty spacings through its neighbours in one step inverts
+/// the material points around it. Without `--keep-going` the step stops naming one of them;
+/// with it they are failed (counted), and the run goes on.
+#[test]
+fn keep_going_fails_the_points_instead_and_counts_them() {
+    use otm_var::case::LoadedCase;
+    use otm_var::simulation::Simulation;
+    let loaded = LoadedCase::load(&case("bar-impact.toml"), None, &[]).unwrap();
+    let crafted = |keep_going: bool| {
+        let mut sim = Simulation::new(&loaded).unwrap();
+        sim.settings.keep_going = keep_going;
+        let centre = nalgebra::Vector3::new(-5.05e-3, 0.5e-3, 0.5e-3);
+        let a = (0..sim.nodes.len())
+            .min_by(|&a, &b| {
+                (sim.nodes.position[a] - centre).norm().total_cmp(&(sim.nodes.position[b] - centre).norm())
+            })
+            .unwrap();
+        sim.nodes.velocity[a].x += 1e-2 / sim.stable_step().0;
+        sim
+    };
+    let mut stopping = crafted(false);
+    let error = stopping.advance().expect_err("the crafted step must fail");
+    assert!(error.to_string().contains("det F"), "{error}");
+    let mut going = crafted(true);
+    for _ in 0..20 {
+        going.advance().unwrap();
+    }
+    assert!(going.kept_going_total > 0, "points must have been failed");
+    assert_eq!(going.points.failed.iter().filter(|f| **f).count() as u64, going.kept_going_total);
+}
+
+#[test]
+fn resume_without_a_checkpoint_is_a_clear_error() {
+    let out = scratch("no-checkpoint");
+    std::fs::create_dir_all(&out).unwrap();
+    let r = resume(&out);
+    assert_eq!(r.status.code(), Some(1));
+    let message = String::from_utf8_lossy(&r.stderr);
+    assert!(message.contains("no checkpoint to resume from") && message.contains("state.bin"), "{message}");
+}
