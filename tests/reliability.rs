@@ -20,12 +20,12 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 /// The pre-cracked plate (a fracturing run: failed points are part of the state), with a
-/// checkpoint every 5 us of its 45 us: about 900 steps, 2 s here.
+/// checkpoint every 20 us of its 45 us (the first half-way): about 900 steps, 2 s here.
 fn griffith_run(out: &Path) -> Command {
     let mut c = otm();
     c.arg("run")
         .arg(case("griffith-plate.toml"))
-        .args(["--level", "coarse", "--quiet", "--set", "output.checkpoint_interval=5e-6", "--out"])
+        .args(["--level", "coarse", "--quiet", "--set", "output.checkpoint_interval=20e-6", "--out"])
         .arg(out);
     c
 }
