@@ -178,3 +178,22 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 3000, failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// Coordinate CSV (`inspect shape-functions`): arbitrary text never panics, and every
+    /// error names the file (and the line, when one is at fault).
+    #[test]
+    fn coordinate_csv_never_panics_and_errors_name_the_file(
+        rows in proptest::collection::vec("[-0-9.,e# a-z\\t]{0,24}", 0..8),
+    ) {
+        let text = rows.join("\n");
+        let result = std::panic::catch_unwind(|| otm_var::inspect::parse_coordinates(&text, "points.csv"));
+        prop_assert!(result.is_ok(), "panic on:\n{text}");
+        if let Ok(Err(e)) = result {
+            let message = e.to_string();
+            prop_assert!(message.starts_with("points.csv"), "{message}");
+        }
+    }
+}
