@@ -27,8 +27,12 @@ fn j2(c: &mut Criterion) {
     assert!(newton.update(&f, &state, h).unwrap().dissipated_energy > 0.0, "the benchmark state must be plastic");
     let mut group = c.benchmark_group("j2_update");
     group.bench_function("newton", |b| b.iter(|| black_box(newton.update(black_box(&f), &state, h).unwrap())));
+    let mut tangent = variational::Tangent::zeros();
     group.bench_function("newton_with_tangent", |b| {
-        b.iter(|| black_box(newton.update_with_tangent(black_box(&f), &state, h).unwrap()))
+        b.iter(|| {
+            black_box(newton.update_with_tangent(black_box(&f), &state, h, &mut tangent).unwrap());
+            black_box(&tangent);
+        })
     });
     group.bench_function("clarabel", |b| b.iter(|| black_box(clarabel.update(black_box(&f), &state, h).unwrap())));
     group.finish();

@@ -152,14 +152,16 @@ impl FlowLaw {
             * (1.0 + (self.plastic_strain + increment) / self.reference_plastic_strain).powf(self.inverse_n)
     }
 
-    /// `(g(d), g'(d))`.
+    /// `(g(d), g'(d))`, both power laws through one exponential:
+    /// `g = Y exp(ln(1 + (eps_p + d)/eps_p0)/n + ln(1 + d/(h epsdot_0))/m)`,
+    /// `g' = g (1/(n (eps_p0 + eps_p + d)) + 1/(m (h epsdot_0 + d)))`.
     pub fn stress(&self, increment: f64) -> (f64, f64) {
-        let sc = self.hardening(increment);
-        let dsc = sc * self.inverse_n / (self.reference_plastic_strain + self.plastic_strain + increment);
+        let hardening_base = 1.0 + (self.plastic_strain + increment) / self.reference_plastic_strain;
         let rate = 1.0 + increment * self.inverse_reference_increment;
-        let factor = rate.powf(self.inverse_m);
-        let dfactor = factor * self.inverse_m * self.inverse_reference_increment / rate;
-        (sc * factor, dsc * factor + sc * dfactor)
+        let g = self.softened_yield * (self.inverse_n * hardening_base.ln() + self.inverse_m * rate.ln()).exp();
+        let slope = self.inverse_n / (self.reference_plastic_strain * hardening_base)
+            + self.inverse_m * self.inverse_reference_increment / rate;
+        (g, g * slope)
     }
 }
 
@@ -274,10 +276,14 @@ impl J2Thermoviscoplastic {
     /// `s = d u^4` smooths them and 8-point Gauss-Legendre in `u` integrates the rest to better
     /// than 1e-7 relative (6 points do not: the `P = dW_k/dF` test at 1e-6 fails with them).
     pub fn dissipation(&self, plastic_strain: f64, increment: f64, step: f64, temperature: f64) -> f64 {
+        self.dissipation_with(&self.flow_law(plastic_strain, step, temperature), plastic_strain, increment)
+    }
+
+    /// [`Self::dissipation`] with the step's flow law already built.
+    fn dissipation_with(&self, law: &FlowLaw, plastic_strain: f64, increment: f64) -> f64 {
         if increment <= 0.0 {
             return 0.0;
         }
-        let law = self.flow_law(plastic_strain, step, temperature);
         if plastic_strain + self.p.reference_plastic_strain > SMOOTH_HARDENING_RATIO * increment {
             // The hardening factor is smooth over the increment: integrate the rate factor in
             // closed form through its potential Phi(s) = int_0^s (1 + r/a)^(1/m) dr
@@ -315,7 +321,12 @@ impl J2Thermoviscoplastic {
         step: f64,
         temperature: f64,
     ) -> Result<Return, MaterialError> {
-        let law = self.flow_law(plastic_strain, step, temperature);
+        self.radial_return_with(&self.flow_law(plastic_strain, step, temperature), trial, shear)
+    }
+
+    /// [`Self::radial_return`] with the step's flow law already built.
+    fn radial_return_with(&self, law: &FlowLaw, trial: f64, shear: f64) -> Result<Return, MaterialError> {
+        let plastic_strain = law.plastic_strain;
         let yield_now = law.hardening(0.0);
         if trial <= yield_now || shear <= 0.0 {
             return Ok(Return { increment: 0.0, flow_stress: trial, slope: 0.0, iterations: 0 });
@@ -369,8 +380,8 @@ impl J2Thermoviscoplastic {
         f: &Matrix3<f64>,
         state: &InternalState,
         step: f64,
-        want_tangent: bool,
-    ) -> Result<(Update, Option<crate::Tangent>), MaterialError> {
+        tangent_out: Option<&mut crate::Tangent>,
+    ) -> Result<Update, MaterialError> {
         let j = jacobian(f)?;
         let temperature = state.temperature;
         let (shear, bulk) = self.moduli(temperature);
@@ -379,9 +390,10 @@ impl J2Thermoviscoplastic {
         let dev_trial = e_trial.map(|e| e - theta / 3.0);
         let dev_norm = dev_trial.norm();
         let q_trial = (1.5f64).sqrt() * 2.0 * shear * dev_norm;
+        let law = self.flow_law(state.plastic_strain, step, temperature);
         let (increment, newton_slope) = match self.route {
             UpdateRoute::Newton => {
-                let r = self.radial_return(q_trial, shear, state.plastic_strain, step, temperature)?;
+                let r = self.radial_return_with(&law, q_trial, shear)?;
                 (r.increment, Some(r.slope))
             }
             UpdateRoute::Clarabel => (
@@ -408,7 +420,7 @@ impl J2Thermoviscoplastic {
         let f_inv_t = f.try_inverse().ok_or(MaterialError::Inadmissible { determinant: j })?.transpose();
         // F^p_{k+1} = exp(sqrt(3/2) d N) F^p_k, with N in the trial principal frame (coaxial).
         let fp_increment = from_principal(&plastic_log.map(f64::exp), &directions);
-        let dissipated = self.dissipation(state.plastic_strain, increment, step, temperature);
+        let dissipated = self.dissipation_with(&law, state.plastic_strain, increment);
         let heat = self.p.taylor_quinney * dissipated / (self.p.density * self.p.specific_heat);
         let new_state = InternalState {
             plastic_deformation: fp_increment * state.plastic_deformation,
@@ -417,7 +429,7 @@ impl J2Thermoviscoplastic {
         };
         let stored = shear * dev_e.norm_squared() + volumetric_energy;
         let p_wave = volumetric_modulus.max(bulk) + 4.0 * shear / 3.0;
-        let tangent = if want_tangent {
+        if let Some(out) = tangent_out {
             // kappa = d tau_vol / d ln J.
             let kappa = match &self.p.eos {
                 Some(eos) => {
@@ -433,10 +445,10 @@ impl J2Thermoviscoplastic {
             };
             let principal =
                 Principal { stretches_squared, directions, dev_trial, increment, slope, tau: tau_principal };
-            Some(self.tangent_from(f, &(fp_inv * fp_inv.transpose()), &principal, &kirchhoff, &f_inv_t, shear, kappa))
-        } else {
-            None
-        };
+            // Written in place: the 9x9 tangent is 648 bytes, and moving it through the
+            // returns cost a tenth of the update.
+            self.tangent_from(f, &(fp_inv * fp_inv.transpose()), &principal, &kirchhoff, &f_inv_t, shear, kappa, out);
+        }
         let update = Update {
             first_piola: kirchhoff * f_inv_t,
             cauchy: kirchhoff / j,
@@ -446,7 +458,7 @@ impl J2Thermoviscoplastic {
             plastic_power: dissipated / step,
             wave_speed: (p_wave.max(f64::MIN_POSITIVE) / (self.p.density / j)).sqrt(),
         };
-        Ok((update, tangent))
+        Ok(update)
     }
 
     /// The consistent tangent from the principal quantities of an update.
@@ -460,7 +472,8 @@ impl J2Thermoviscoplastic {
         f_inv_t: &Matrix3<f64>,
         shear: f64,
         kappa: f64,
-    ) -> crate::Tangent {
+        tangent: &mut crate::Tangent,
+    ) {
         let (x, q) = (pr.stretches_squared, pr.directions);
         let dev_norm = pr.dev_trial.norm();
         let ones = Matrix3::from_element(1.0);
@@ -492,7 +505,6 @@ impl J2Thermoviscoplastic {
         let qt_f_inv_t = q.transpose() * f_inv_t;
         let tau_f_inv_t = tau * f_inv_t;
         let f_inv = f_inv_t.transpose();
-        let mut tangent = crate::Tangent::zeros();
         for column in 0..9 {
             let (k, l) = (column % 3, column / 3);
             let u = q.row(k).transpose();
@@ -513,7 +525,6 @@ impl J2Thermoviscoplastic {
             let dp = q * (dtau * qt_f_inv_t) - tau_f_inv_t.column(l) * f_inv.column(k).transpose();
             tangent.column_mut(column).copy_from_slice(dp.as_slice());
         }
-        tangent
     }
 }
 
@@ -523,7 +534,7 @@ impl Material for J2Thermoviscoplastic {
     }
 
     fn update(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<Update, MaterialError> {
-        Ok(self.update_with(f, state, step, false)?.0)
+        self.update_with(f, state, step, None)
     }
 
     /// Closed-form consistent tangent. With `b = F C_p^{-1} F^T = sum x_i n_i n_i^T`,
@@ -534,7 +545,9 @@ impl Material for J2Thermoviscoplastic {
     /// `d tau_ij = (tau_i - tau_j)/(x_i - x_j) db_ij` (its limit `(D_ii - D_ij)/(2 x_i)` for
     /// equal `x`), and `dP = d tau F^{-T} - tau F^{-T} dF^T F^{-T}`.
     fn tangent(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<crate::Tangent, MaterialError> {
-        Ok(self.update_with(f, state, step, true)?.1.expect("requested"))
+        let mut tangent = crate::Tangent::zeros();
+        self.update_with(f, state, step, Some(&mut tangent))?;
+        Ok(tangent)
     }
 
     fn update_with_tangent(
@@ -542,9 +555,9 @@ impl Material for J2Thermoviscoplastic {
         f: &Matrix3<f64>,
         state: &InternalState,
         step: f64,
-    ) -> Result<(Update, crate::Tangent), MaterialError> {
-        let (u, t) = self.update_with(f, state, step, true)?;
-        Ok((u, t.expect("requested")))
+        tangent: &mut crate::Tangent,
+    ) -> Result<Update, MaterialError> {
+        self.update_with(f, state, step, Some(tangent))
     }
 
     fn reference_wave_speed(&self, temperature: f64) -> f64 {

@@ -111,13 +111,17 @@ pub trait Material: Send + Sync + std::fmt::Debug {
         Ok(tangent)
     }
 
-    /// Update and tangent together (models that share work between them override this).
+    /// Update and tangent together, the tangent written into `tangent` (a 9x9 matrix is
+    /// worth not moving: the caller owns its storage, e.g. one slot per material point).
+    /// Models that share work between the two override this.
     fn update_with_tangent(
         &self,
         deformation_gradient: &Matrix3<f64>,
         state: &InternalState,
         step: f64,
-    ) -> Result<(Update, Tangent), MaterialError> {
-        Ok((self.update(deformation_gradient, state, step)?, self.tangent(deformation_gradient, state, step)?))
+        tangent: &mut Tangent,
+    ) -> Result<Update, MaterialError> {
+        *tangent = self.tangent(deformation_gradient, state, step)?;
+        self.update(deformation_gradient, state, step)
     }
 }

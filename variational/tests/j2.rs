@@ -168,7 +168,8 @@ fn stress_is_the_derivative_of_the_incremental_energy() {
                 }
                 // The tangent against differences of the stress (and the combined call agrees).
                 let t = m.tangent(f, s, h).unwrap();
-                let (u2, t2) = m.update_with_tangent(f, s, h).unwrap();
+                let mut t2 = variational::Tangent::zeros();
+                let u2 = m.update_with_tangent(f, s, h, &mut t2).unwrap();
                 assert_eq!(t, t2);
                 assert_eq!(u.first_piola, u2.first_piola);
                 let eps = 1e-6;
