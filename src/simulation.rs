@@ -27,6 +27,9 @@ pub const PROJECTION_MAX_ITERATIONS: usize = 10;
 /// much, which must not throw the exact transfer away.
 pub const TRANSFER_ENERGY_SLACK: f64 = 1e-6;
 
+/// Halvings of a variational step before its failure is reported (1/1024 of the step tried).
+pub const MAX_STEP_CUTS: usize = 10;
+
 /// A step below this fraction of the end time is a collapse (the run could not finish).
 pub const MIN_STEP_FRACTION: f64 = 1e-12;
 
@@ -48,6 +51,9 @@ pub struct Settings {
     pub velocity_transfer: VelocityTransfer,
     /// Eigenerosion (METHOD.md section 6), when the case has a fracture model.
     pub fracture: Option<Eigenerosion>,
+    /// Variational mode: relative residual of Newton, and its iteration limit.
+    pub newton_tolerance: f64,
+    pub max_newton_iterations: usize,
     /// `--keep-going`: a material point whose constitutive update fails (det F <= 0,
     /// non-finite values, no plastic return) is failed instead of stopping the run.
     pub keep_going: bool,
@@ -160,6 +166,24 @@ pub struct Simulation {
     pub last_transfer_blend: f64,
     /// Material points failed by `--keep-going` since t = 0.
     pub kept_going_total: u64,
+    /// Variational mode: the tangent's pattern and symbolic factorisation (rebuilt after each
+    /// reconnection), and the relative residuals of the last step's Newton iterations.
+    pub tangent_pattern: Option<crate::tangent::TangentPattern>,
+    pub newton_residuals: Vec<f64>,
+}
+
+/// What one step's integrator produced, before it is committed.
+pub(crate) struct StepKernel {
+    pub next_position: Vec<Vector3<f64>>,
+    pub point_position: Vec<Vector3<f64>>,
+    pub deformation: Vec<Matrix3<f64>>,
+    pub updates: Vec<Update>,
+    pub kept_going: Vec<usize>,
+    pub first_piola: Vec<Matrix3<f64>>,
+    pub force: Vec<Vector3<f64>>,
+    pub external: Vec<Vector3<f64>>,
+    pub velocity: Vec<Vector3<f64>>,
+    pub newton_iterations: usize,
 }
 
 /// A body-level error while setting up: the case error it maps to.
@@ -198,10 +222,9 @@ impl Simulation {
             velocity_transfer: s.velocity_transfer,
             fracture: Eigenerosion::from_case(case),
             keep_going: false,
+            newton_tolerance: s.newton_tolerance,
+            max_newton_iterations: s.max_newton_iterations as usize,
         };
-        if settings.mode == Mode::Variational {
-            anyhow::bail!("{}: --mode variational is not available yet: the variational Newton integrator is being built; use --mode explicit", loaded.path.display());
-        }
         if settings.time_step == TimeStepRule::Energy {
             anyhow::bail!("{}: key `solver.time_step`: \"energy\" (energy-conserving steps) is not available yet; use \"cfl\" or \"fixed\"", loaded.path.display());
         }
@@ -263,6 +286,8 @@ impl Simulation {
             timings: StageTimes::default(),
             last_transfer_blend: 1.0,
             kept_going_total: 0,
+            tangent_pattern: None,
+            newton_residuals: Vec::new(),
         };
         sim.shape = sim.build_shape_functions()?;
         sim.nodes.mass = sim.shape.gather_scalar(&sim.points.mass, n_nodes);
@@ -351,7 +376,7 @@ impl Simulation {
     }
 
     /// `T_p = V_p0 P_p F_{p,r}^T`: the stress measure that the force gather needs.
-    fn force_stress(&self, first_piola: &[Matrix3<f64>]) -> Vec<Matrix3<f64>> {
+    pub(crate) fn force_stress(&self, first_piola: &[Matrix3<f64>]) -> Vec<Matrix3<f64>> {
         let p = &self.points;
         (0..p.len())
             .into_par_iter()
@@ -366,7 +391,7 @@ impl Simulation {
     }
 
     /// Body forces `m_a g` at the nodes.
-    fn external_forces(&self) -> Vec<Vector3<f64>> {
+    pub(crate) fn external_forces(&self) -> Vec<Vector3<f64>> {
         let g = self.settings.gravity;
         self.nodes.mass.iter().map(|m| g * *m).collect()
     }
@@ -381,7 +406,7 @@ impl Simulation {
 
     /// Constitutive updates at trial deformation gradients (nothing is committed), and the
     /// points that `--keep-going` fails because their update failed.
-    fn constitutive_updates(
+    pub(crate) fn constitutive_updates(
         &self,
         deformation: &[Matrix3<f64>],
         h: f64,
@@ -456,15 +481,15 @@ impl Simulation {
         Ok((if remaining < 1.5 * h && remaining > 0.0 { remaining.min(h) } else { h }, limiting))
     }
 
-    /// One time step. The recipe of METHOD.md section 4:
-    /// step size -> solve the discrete Euler-Lagrange equation for x_{k+1} -> step mapping and
-    /// constitutive updates (trial) -> forces at x_{k+1} -> momentum p_{k+1} -> commit ->
-    /// reconnect (neighbourhoods, shape functions, mass and momentum transfer) when due.
-    pub fn advance(&mut self) -> Result<StepReport, SolverError> {
-        let clock = std::time::Instant::now();
-        let (h, limiting_point) = self.step_size()?;
+    /// The explicit kernel: `p_k = -D1 L_k` solved exactly with the lumped mass, the step
+    /// mapping, trial updates and forces at `x_{k+1}`, `p_{k+1} = D2 L_k`. Returns the kernel
+    /// and the clock readings after kinematics, constitutive updates and forces.
+    fn explicit_step(
+        &mut self,
+        h: f64,
+        clock: &std::time::Instant,
+    ) -> Result<(StepKernel, (f64, f64, f64)), SolverError> {
         let quadrature = self.settings.quadrature;
-        debug_assert!(quadrature.is_explicit(), "implicit quadratures take the Newton path");
         let n = self.nodes.len();
         let inv_mass: Vec<f64> = self.nodes.mass.par_iter().map(|m| if *m > 0.0 { 1.0 / m } else { 0.0 }).collect();
 
@@ -511,6 +536,74 @@ impl Simulation {
                 impulse.dot(&velocity_mid[a])
             });
         }
+
+        Ok((
+            StepKernel {
+                next_position,
+                point_position,
+                deformation,
+                updates,
+                kept_going,
+                first_piola,
+                force,
+                external,
+                velocity,
+                newton_iterations: 0,
+            },
+            (t_kinematics, t_constitutive, t_forces),
+        ))
+    }
+
+    /// One time step. The recipe of METHOD.md section 4:
+    /// step size -> solve the discrete Euler-Lagrange equation for x_{k+1} -> step mapping and
+    /// constitutive updates (trial) -> forces at x_{k+1} -> momentum p_{k+1} -> commit ->
+    /// reconnect (neighbourhoods, shape functions, mass and momentum transfer) when due.
+    pub fn advance(&mut self) -> Result<StepReport, SolverError> {
+        let clock = std::time::Instant::now();
+        let (h, limiting_point) = self.step_size()?;
+        let (h, kernel, t_kinematics, t_constitutive, t_forces) = if self.settings.quadrature.is_explicit() {
+            let (kernel, times) = self.explicit_step(h, &clock)?;
+            (h, kernel, times.0, times.1, times.2)
+        } else {
+            // Newton, with the step halved and retried while it fails.
+            let (mut h, mut cuts) = (h, 0);
+            loop {
+                match self.newton_step(h) {
+                    Ok((kernel, residuals)) => {
+                        self.newton_residuals = residuals;
+                        let t = clock.elapsed().as_secs_f64();
+                        break (h, kernel, 0.0, t, t);
+                    }
+                    Err(failure) => {
+                        cuts += 1;
+                        if cuts > MAX_STEP_CUTS || !(0.5 * h > MIN_STEP_FRACTION * self.settings.end_time) {
+                            return Err(self.error(
+                                failure.point,
+                                format!(
+                                    "the variational step does not converge even cut {} times to h = {h:.3e} s: {}",
+                                    cuts - 1,
+                                    failure.cause
+                                ),
+                            ));
+                        }
+                        h *= 0.5;
+                    }
+                }
+            }
+        };
+        let StepKernel {
+            next_position,
+            point_position,
+            deformation,
+            updates,
+            kept_going,
+            first_piola,
+            force,
+            external,
+            velocity,
+            newton_iterations,
+        } = kernel;
+        let n = self.nodes.len();
 
         // Commit.
         if let Some(a) = next_position.iter().position(|x| !x.iter().all(|c| c.is_finite())) {
@@ -578,6 +671,7 @@ impl Simulation {
         if reconnect {
             let (kinetic_before, momentum_before, angular_before) = self.nodal_kinetics();
             self.shape = self.build_shape_functions()?;
+            self.tangent_pattern = None;
             let orphans = std::mem::take(&mut self.shape.orphans);
             fail_points(&mut self.points, &orphans);
             self.kept_going_total += orphans.len() as u64;
@@ -598,7 +692,7 @@ impl Simulation {
         self.last = StepReport {
             dt: h,
             limiting_point,
-            newton_iterations: 0,
+            newton_iterations,
             lme_iterations,
             projection_iterations,
             energy_defect: 0.0,

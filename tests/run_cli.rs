@@ -152,18 +152,27 @@ fn run_writes_the_output_contract() {
     assert!(leftovers.is_empty());
 }
 
+/// An absurd variational step (the whole run in one, a bar hit at 500 m/s): Newton fails,
+/// the step is cut ten times, then the run stops with a clear message and a final frame.
 #[test]
-fn variational_mode_is_a_clear_error_until_it_lands() {
+fn variational_mode_stops_clearly_when_newton_cannot_converge() {
+    let dir = scratch("variational-absurd");
     let out = otm()
         .arg("run")
-        .arg(case("free-spinning-block.toml"))
-        .args(["--mode", "variational", "--quiet", "--out"])
-        .arg(scratch("variational"))
+        .arg(case("elastic-vibration.toml"))
+        .args(["--mode", "variational", "--quiet", "--set", "solver.time_step=\"fixed\"", "--set", "solver.dt=1.0"])
+        .args(["--set", "bodies.bar.velocity=[500.0,0.0,0.0]", "--out"])
+        .arg(&dir)
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8(out.stderr).unwrap();
-    assert!(err.contains("variational is not available yet"), "{err}");
+    assert!(err.contains("numerical failure at step") && err.contains("does not converge even cut 10 times"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    let summary: toml::Table = std::fs::read_to_string(dir.join("summary.toml")).unwrap().parse().unwrap();
+    assert!(summary["status"].as_str().unwrap().starts_with("failed"));
+    let pvd = std::fs::read_to_string(dir.join("run.pvd")).unwrap();
+    assert!(pvd.matches("<DataSet").count() >= 4, "initial and final frames");
 }
 
 #[test]
