@@ -255,6 +255,7 @@ impl Simulation {
             dissipated_energy: vec![0.0; n_points],
             wave_speed,
             spacing: d.point_spacing.clone(),
+            thickness: d.point_thickness.clone(),
             multiplier: vec![Vector3::zeros(); n_points],
             material: point_material,
             body: d.point_body.clone(),
@@ -363,14 +364,18 @@ impl Simulation {
         })
     }
 
-    /// Stable step `cfl * min_p l_p / c_p` with `l_p = min_i h_{p,i} det(F_p)^(1/3)` (the
-    /// smallest spacing of the point), and its limiting point.
+    /// Stable step `cfl * min_p l_p / c_p` with `l_p = min(min_i h_{p,i}, t_p) det(F_p)^(1/3)`,
+    /// `t_p` the cell's thickness (volume over largest face: a sliver's true length), and its
+    /// limiting point.
     pub fn stable_step(&self) -> (f64, usize) {
         let p = &self.points;
         let (ratio, limiting) = (0..p.len())
             .into_par_iter()
             .filter(|&i| !p.failed[i])
-            .map(|i| (p.spacing[i].min() * p.deformation[i].determinant().max(0.0).cbrt() / p.wave_speed[i], i))
+            .map(|i| {
+                let length = p.spacing[i].min().min(p.thickness[i]);
+                (length * p.deformation[i].determinant().max(0.0).cbrt() / p.wave_speed[i], i)
+            })
             .reduce(|| (f64::INFINITY, usize::MAX), |a, b| if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) { b } else { a });
         (self.settings.cfl * ratio, limiting)
     }
@@ -846,7 +851,8 @@ impl Simulation {
                     + p.volume.capacity()
                     + p.stored_energy.capacity()
                     + p.dissipated_energy.capacity()
-                    + p.wave_speed.capacity())
+                    + p.wave_speed.capacity()
+                    + p.thickness.capacity())
                     * 8
                 + p.material.capacity() * 2
                 + p.body.capacity() * 4

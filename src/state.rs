@@ -58,6 +58,9 @@ pub struct MaterialPoints {
     pub wave_speed: Vec<f64>,
     /// Reference nodal spacing `h_p` along x, y, z (sets `beta = gamma H_p^{-2}`).
     pub spacing: Vec<Vector3<f64>>,
+    /// Thickness of the material point's cell in the reference configuration: with
+    /// `det F^(1/3)` the length of its stable step.
+    pub thickness: Vec<f64>,
     /// LME multiplier (scaled), kept as the warm start of the next reconnection.
     pub multiplier: Vec<Vector3<f64>>,
     pub material: Vec<u16>,

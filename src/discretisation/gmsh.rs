@@ -177,6 +177,7 @@ pub fn parse(text: &str, file: &str) -> Result<Cloud, DiscretisationError> {
         cloud.point_positions.push((v[0] + v[1] + v[2] + v[3]) * 0.25);
         cloud.point_volumes.push(volume);
         cloud.point_spacing.push(Vector3::repeat(longest));
+        cloud.point_thickness.push(super::grids::tetrahedron_height(v));
     }
     Ok(cloud)
 }

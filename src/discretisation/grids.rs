@@ -123,6 +123,15 @@ fn mapped_grid(
                         cloud.point_positions.push(map(&((lo + hi) * 0.5)));
                         cloud.point_volumes.push(volume);
                         cloud.point_spacing.push(extents);
+                        // Faces by their diagonals: |d1 x d2| / 2 (exact for planar faces).
+                        let largest_face =
+                            [(0, 3, 1, 2), (4, 7, 5, 6), (0, 5, 1, 4), (2, 7, 3, 6), (0, 6, 2, 4), (1, 7, 3, 5)]
+                                .iter()
+                                .map(|&(a, b, c, d)| {
+                                    0.5 * (corners[b] - corners[a]).cross(&(corners[d] - corners[c])).norm()
+                                })
+                                .fold(0.0, f64::max);
+                        cloud.point_thickness.push((volume / largest_face).min(extents.min()));
                     }
                     CellKind::Tetrahedra => {
                         let tets = KUHN_TETRAHEDRA.map(|t| t.map(|c| corners[c]));
@@ -131,6 +140,7 @@ fn mapped_grid(
                             cloud.point_positions.push((t[0] + t[1] + t[2] + t[3]) * 0.25);
                             cloud.point_volumes.push(volume * tetrahedron_volume(t) / straight);
                             cloud.point_spacing.push(extents);
+                            cloud.point_thickness.push(tetrahedron_height(t).min(extents.min()));
                         }
                     }
                 }
@@ -138,6 +148,13 @@ fn mapped_grid(
         }
     }
     Ok(cloud)
+}
+
+/// The smallest height of a tetrahedron, `3 V / (largest face area)`.
+pub fn tetrahedron_height(t: [Vector3<f64>; 4]) -> f64 {
+    let face = |a: usize, b: usize, c: usize| 0.5 * (t[b] - t[a]).cross(&(t[c] - t[a])).norm();
+    let largest = [face(0, 1, 2), face(0, 1, 3), face(0, 2, 3), face(1, 2, 3)].into_iter().fold(0.0, f64::max);
+    3.0 * tetrahedron_volume(t) / largest
 }
 
 /// Tensor grid of the given physical coordinates (box, plate): exact cell volumes.
@@ -239,7 +256,34 @@ pub fn sphere(
         v * h.product() * radius.powi(3)
     };
     let in_plane = if quarter { half } else { cube.clone() };
-    mapped_grid([in_plane.clone(), in_plane, cube], map, volume, cells, false)
+    let mut cloud = mapped_grid([in_plane.clone(), in_plane, cube], map, volume, cells, false)?;
+    drop_folded_nodes(&mut cloud, center, radius, SPHERE_MIN_NODE_DISTANCE * 2.0 * radius / n as f64);
+    Ok(cloud)
+}
+
+/// Interior nodes closer than this many cube spacings to a surface node are dropped.
+const SPHERE_MIN_NODE_DISTANCE: f64 = 0.4;
+
+/// The ball map folds the cube's corner cells (along the diagonals an interior node lands
+/// within 0.03 spacings of a surface node at 20 cells across): such near-coincident nodes make
+/// the nodal stiffness blow up far beyond the stable step of the material points' spacing
+/// (a sphere at rest gained energy sixty-fold a step). Nodes are only interpolation points in
+/// OTM, so the interior one of each such pair is dropped (the surface keeps every node and the
+/// material points their exact volumes) **(ours)**.
+fn drop_folded_nodes(cloud: &mut Cloud, center: Vector3<f64>, radius: f64, min_distance: f64) {
+    use crate::neighbourhoods::{CellList, NodeIndex};
+    let on_surface = |x: &Vector3<f64>| (x - center).norm() >= radius * (1.0 - 1e-12);
+    let surface: Vec<Vector3<f64>> = cloud.node_positions.iter().copied().filter(|x| on_surface(x)).collect();
+    let index = CellList::new(&surface, min_distance);
+    let mut found = Vec::new();
+    cloud.node_positions.retain(|x| {
+        if on_surface(x) {
+            return true;
+        }
+        found.clear();
+        index.within(x, min_distance, &mut found);
+        found.is_empty()
+    });
 }
 
 #[cfg(test)]

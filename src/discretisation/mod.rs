@@ -72,6 +72,9 @@ pub struct Cloud {
     /// Local nodal spacing at each material point along the x, y and z axes (the extents of
     /// its cell): `h_p`, anisotropic in thin cells.
     pub point_spacing: Vec<Vector3<f64>>,
+    /// The thickness of each material point's cell (its volume over its largest face): the
+    /// length of the stable step, smaller than the spacing in distorted (sliver) cells.
+    pub point_thickness: Vec<f64>,
 }
 
 /// A discretisation error: the reason, and where (file and line) when it came from a file.
@@ -181,6 +184,7 @@ pub struct Discretisation {
     pub point_volume: Vec<f64>,
     pub point_mass: Vec<f64>,
     pub point_spacing: Vec<Vector3<f64>>,
+    pub point_thickness: Vec<f64>,
     pub point_body: Vec<u32>,
     /// Per body: its name and the index ranges of its nodes and material points.
     pub bodies: Vec<BodyRange>,
@@ -207,6 +211,7 @@ impl Discretisation {
         self.point_volume.extend(cloud.point_volumes);
         self.point_position.extend(cloud.point_positions);
         self.point_spacing.extend(cloud.point_spacing);
+        self.point_thickness.extend(cloud.point_thickness);
         self.bodies.push(BodyRange { name: name.to_string(), nodes, points });
     }
 
