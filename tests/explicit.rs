@@ -228,3 +228,41 @@ fn free_fall_under_gravity_accelerates_at_g_and_conserves_energy() {
     );
     assert!((d.total_energy() - e0).abs() < 1e-9 * e0, "energy with external work: {} vs {e0}", d.total_energy());
 }
+
+/// A sphere at rest stays at rest: the ball map's corner cells are slivers, and a stable step
+/// from the cells' spacing alone let round-off grow 45-fold a step at 20 cells across.
+#[test]
+fn a_resting_sphere_stays_at_rest() {
+    let text = r#"
+[run]
+name = "resting-sphere"
+end_time = 1.0
+output_interval = 1.0
+[[materials]]
+name = "steel"
+model = "hencky"
+density = 7800.0
+youngs_modulus = 200e9
+poisson_ratio = 0.3
+[[bodies]]
+name = "sphere"
+material = "steel"
+geometry = { kind = "sphere", center = [0.0, 0.0, 0.0], radius = 5e-3, quarter = true }
+spacing = 0.5e-3
+[[boundary]]
+body = "sphere"
+where = { x_min = 0.0 }
+symmetry = true
+[[boundary]]
+body = "sphere"
+where = { y_min = 0.0 }
+symmetry = true
+"#;
+    let loaded = LoadedCase::from_text(text.into(), "resting-sphere.toml".into(), ".".into(), None, &[]).unwrap();
+    let mut sim = Simulation::new(&loaded).unwrap();
+    for _ in 0..60 {
+        sim.advance().unwrap();
+    }
+    let kinetic = sim.diagnostics().kinetic_energy;
+    assert!(kinetic < 1e-18, "a resting sphere gained kinetic energy {kinetic:e} J in 60 steps");
+}
