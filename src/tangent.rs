@@ -31,6 +31,10 @@ pub struct TangentPattern {
 impl TangentPattern {
     /// The pattern of the current neighbourhoods over `n_nodes` nodes.
     pub fn new(shape: &ShapeFunctions, n_nodes: usize) -> Result<Self, String> {
+        // Sequential factorisation: faer's parallel supernodal kernels split work by the thread
+        // count (results must not depend on it), and Seq was also the faster here
+        // (shared/CRATES.md).
+        faer::set_global_parallelism(faer::Par::Seq);
         let h = &shape.neighbourhoods;
         let node_pairs = h.node_pairs(n_nodes);
         let lists: Vec<Vec<u32>> = (0..n_nodes)

@@ -137,3 +137,25 @@ fn newton_converges_quadratically_on_a_hyperelastic_step() {
     }
     assert!(checked >= 1, "no iteration in the quadratic range: {r:?}");
 }
+
+/// The Newton step's assembly and factorisation give the same bits for 1 and 2 threads.
+#[test]
+fn variational_results_do_not_depend_on_the_thread_count() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let explicit_step = Simulation::new(&case("elastic-vibration.toml", &[])).unwrap().stable_step().0;
+            let dt = format!("solver.dt={:e}", 10.0 * explicit_step);
+            let loaded = case(
+                "elastic-vibration.toml",
+                &["run.mode=\"variational\"", "solver.time_step=\"fixed\"", &dt, "bodies.bar.velocity=[50.0,5.0,0.0]"],
+            );
+            let mut sim = Simulation::new(&loaded).unwrap();
+            for _ in 0..5 {
+                sim.advance().unwrap();
+            }
+            (sim.nodes.position.clone(), sim.nodes.velocity.clone())
+        })
+    };
+    assert!(run(1) == run(2), "variational results differ between 1 and 2 threads");
+}
