@@ -6,39 +6,13 @@
 //! explicit steps on the vibration case.
 //! Run: `cargo bench --bench newton -- --noplot`.
 
+mod common;
+
+use common::block_case;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use otm_var::case::{LoadedCase, Override};
 use otm_var::simulation::Simulation;
-use std::path::{Path, PathBuf};
-
-fn block_case(side_cells: usize) -> LoadedCase {
-    let side = side_cells as f64 * 1e-3;
-    let text = format!(
-        r#"
-[run]
-name = "bench-newton"
-end_time = 1.0
-output_interval = 1.0
-mode = "variational"
-[solver]
-gamma = 4.0
-[[materials]]
-name = "steel"
-model = "hencky"
-density = 7800.0
-youngs_modulus = 200e9
-poisson_ratio = 0.3
-[[bodies]]
-name = "block"
-material = "steel"
-geometry = {{ kind = "box", min = [0.0, 0.0, 0.0], max = [{side}, {side}, {side}] }}
-spacing = 1e-3
-velocity = [5.0, 0.0, 0.0]
-angular_velocity = [0.0, 0.0, 500.0]
-"#
-    );
-    LoadedCase::from_text(text, PathBuf::from("bench.toml"), PathBuf::from("."), None, &[]).unwrap()
-}
+use std::path::Path;
 
 fn newton_iteration(c: &mut Criterion) {
     let mut group = c.benchmark_group("newton_iteration");
@@ -48,7 +22,7 @@ fn newton_iteration(c: &mut Criterion) {
         sides.push((40, "200k"));
     }
     for (side, label) in sides {
-        let mut sim = Simulation::new(&block_case(side)).unwrap();
+        let mut sim = Simulation::new(&block_case(side, "mode = \"variational\"", "gamma = 4.0")).unwrap();
         let h = 10.0 * sim.stable_step().0;
         let start = std::time::Instant::now();
         let nonzeros = sim.newton_iteration(h).unwrap();

@@ -2,47 +2,20 @@
 //! per material-point-step, the share of each stage, and memory per material point.
 //! Run: `RAYON_NUM_THREADS=1 cargo bench --bench step -- --noplot` (and 2 for the speed-up).
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use otm_var::case::LoadedCase;
-use otm_var::simulation::{Simulation, StageTimes};
-use std::path::PathBuf;
+mod common;
 
-fn block_case(side_cells: usize, gamma: f64) -> LoadedCase {
-    let side = side_cells as f64 * 1e-3;
-    let text = format!(
-        r#"
-[run]
-name = "bench-block"
-end_time = 1.0
-output_interval = 1.0
-[solver]
-cfl = 0.3
-gamma = {gamma}
-reconnect_every = 1
-[[materials]]
-name = "steel"
-model = "hencky"
-density = 7800.0
-youngs_modulus = 200e9
-poisson_ratio = 0.3
-[[bodies]]
-name = "block"
-material = "steel"
-geometry = {{ kind = "box", min = [0.0, 0.0, 0.0], max = [{side}, {side}, {side}] }}
-spacing = 1e-3
-velocity = [5.0, 0.0, 0.0]
-angular_velocity = [0.0, 0.0, 500.0]
-"#
-    );
-    LoadedCase::from_text(text, PathBuf::from("bench.toml"), PathBuf::from("."), None, &[]).unwrap()
-}
+use common::block_case;
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use otm_var::simulation::{Simulation, StageTimes};
 
 fn step(c: &mut Criterion) {
     let mut group = c.benchmark_group("explicit_step");
     group.sample_size(10);
     for (side, label) in [(27usize, "20k"), (37, "50k")] {
         for gamma in [4.0, 1.8] {
-            let mut sim = Simulation::new(&block_case(side, gamma)).unwrap();
+            let mut sim =
+                Simulation::new(&block_case(side, "", &format!("cfl = 0.3\ngamma = {gamma}\nreconnect_every = 1")))
+                    .unwrap();
             let points = sim.points.len();
             group.throughput(Throughput::Elements(points as u64));
             let before = sim.timings;
@@ -90,7 +63,7 @@ fn failure_check(c: &mut Criterion) {
     use otm_var::fracture::Eigenerosion;
     let mut group = c.benchmark_group("failure_check");
     group.sample_size(10);
-    let mut sim = Simulation::new(&block_case(27, 4.0)).unwrap();
+    let mut sim = Simulation::new(&block_case(27, "", "cfl = 0.3\ngamma = 4.0\nreconnect_every = 1")).unwrap();
     let points = sim.points.len();
     group.throughput(Throughput::Elements(points as u64));
     let (epsilon, constant, w0) = (2e-3, 1.0, 1e6);

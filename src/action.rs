@@ -188,12 +188,10 @@ impl ShapeFunctions {
             let neighbourhoods = Neighbourhoods::build(&query, c.backend);
             search_seconds += search_start.elapsed().as_secs_f64();
             let lme_start = std::time::Instant::now();
-            let (value, gradient, newton_iterations, contact_fallbacks, failures) =
+            let (mut value, mut gradient, newton_iterations, contact_fallbacks, failures) =
                 Self::evaluate_all(c, settings, &neighbourhoods, multiplier);
             lme_seconds += lme_start.elapsed().as_secs_f64();
             let last = attempt == MAX_SUPPORT_ENLARGEMENTS;
-            let mut value = value;
-            let mut gradient = gradient;
             let mut orphans = Vec::new();
             if last && c.keep_going && failures.iter().all(|f| !neighbourhoods.nodes_of(f.point).is_empty()) {
                 for f in &failures {

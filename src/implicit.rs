@@ -13,7 +13,7 @@ use crate::action::{deterministic_sum, Quadrature};
 use crate::boundary::Constraint;
 use crate::simulation::{Simulation, StepKernel};
 use crate::tangent::TangentPattern;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use rayon::prelude::*;
 use variational::{Tangent, Update};
 
@@ -22,6 +22,18 @@ use variational::{Tangent, Update};
 pub struct NewtonFailure {
     pub point: Option<usize>,
     pub cause: String,
+}
+
+/// What the iterations of one Newton step share.
+struct NewtonSetup {
+    h: f64,
+    alpha: f64,
+    /// Held dofs (`3 a + i`).
+    fixed: Vec<bool>,
+    /// `p_k = m_a v_a`.
+    momentum: Vec<Vector3<f64>>,
+    external: Vec<Vector3<f64>>,
+    mass_over_h: Vec<f64>,
 }
 
 /// One evaluation of the step's equations at a trial `y`.
@@ -59,47 +71,57 @@ impl Simulation {
         Ok(fixed)
     }
 
-    fn evaluate_step(
-        &self,
-        y: &[Vector3<f64>],
-        alpha: f64,
-        h: f64,
-        momentum: &[Vector3<f64>],
-        external: &[Vector3<f64>],
-        fixed: &[bool],
-    ) -> Result<Evaluation, NewtonFailure> {
+    /// What every Newton iteration of a step of size `h` shares: the quadrature point, the held
+    /// dofs, `p_k`, the external forces and `M/h`; the tangent's pattern is built if missing.
+    fn newton_setup(&mut self, h: f64) -> Result<NewtonSetup, NewtonFailure> {
+        let alpha = match self.settings.quadrature {
+            Quadrature::AlphaPoint(a) => a,
+            Quadrature::Trapezoidal => 0.5,
+        };
+        let fixed = self.held_dofs()?;
+        if self.tangent_pattern.is_none() {
+            let pattern = TangentPattern::new(&self.shape, self.nodes.len())
+                .map_err(|cause| NewtonFailure { point: None, cause })?;
+            self.tangent_pattern = Some(pattern);
+        }
+        let (v, m) = (&self.nodes.velocity, &self.nodes.mass);
+        Ok(NewtonSetup {
+            h,
+            alpha,
+            fixed,
+            momentum: v.iter().zip(m).map(|(v, m)| v * *m).collect(),
+            external: self.external_forces(),
+            mass_over_h: m.iter().map(|m| m / h).collect(),
+        })
+    }
+
+    /// The predictor `y = x_k + h v_k` (admissible: `v_k` is).
+    fn predictor(&self, h: f64) -> Vec<Vector3<f64>> {
+        self.nodes.position.iter().zip(&self.nodes.velocity).map(|(x, v)| x + v * h).collect()
+    }
+
+    fn evaluate_step(&self, y: &[Vector3<f64>], setup: &NewtonSetup) -> Result<Evaluation, NewtonFailure> {
+        let NewtonSetup { h, alpha, ref fixed, ref momentum, ref external, .. } = *setup;
         let (x, m, n) = (&self.nodes.position, &self.nodes.mass, self.nodes.len());
         let x_alpha: Vec<Vector3<f64>> = (0..n).into_par_iter().map(|a| x[a] * (1.0 - alpha) + y[a] * alpha).collect();
-        let (_, step_gradient) = self.shape.map_points(&x_alpha);
+        let (_, deformation) = self.step_mapping(&x_alpha);
         let p = &self.points;
         let results: Vec<Result<(Update, Tangent), NewtonFailure>> = (0..p.len())
             .into_par_iter()
             .map(|i| {
                 let mut tangent = Tangent::zeros();
                 if p.failed[i] {
-                    let inert = Update {
-                        first_piola: Matrix3::zeros(),
-                        cauchy: Matrix3::zeros(),
-                        state: p.internal[i],
-                        stored_energy: 0.0,
-                        dissipated_energy: 0.0,
-                        plastic_power: 0.0,
-                        wave_speed: p.wave_speed[i],
-                    };
-                    return Ok((inert, tangent));
+                    return Ok((self.inert_update(i), tangent));
                 }
-                let f = step_gradient[i] * p.deformation_at_reconnection[i];
                 let update = self.materials[p.material[i] as usize]
-                    .update_with_tangent(&f, &p.internal[i], h, &mut tangent)
+                    .update_with_tangent(&deformation[i], &p.internal[i], h, &mut tangent)
                     .map_err(|e| NewtonFailure { point: Some(i), cause: e.to_string() })?;
                 Ok((update, tangent))
             })
             .collect();
         let (updates, tangents): (Vec<Update>, Vec<Tangent>) =
             results.into_iter().collect::<Result<Vec<_>, _>>()?.into_iter().unzip();
-        let first_piola: Vec<Matrix3<f64>> = updates.iter().map(|u| u.first_piola).collect();
-        let internal = self.shape.internal_force(&self.force_stress(&first_piola), n);
-        let force: Vec<Vector3<f64>> = internal.iter().zip(external).map(|(fi, fe)| fi + fe).collect();
+        let (_, force) = self.forces_of(&updates, external);
         let mut residual: Vec<Vector3<f64>> = (0..n)
             .into_par_iter()
             .map(|a| (y[a] - x[a]) * (m[a] / h) - momentum[a] - force[a] * (h * (1.0 - alpha)))
@@ -118,61 +140,45 @@ impl Simulation {
         Ok(Evaluation { tangents, force, residual, functional })
     }
 
-    /// One Newton iteration from the predictor, for benchmarks: evaluation with tangents,
-    /// assembly, numeric factorisation and solve. Returns the tangent's stored entries.
-    pub fn newton_iteration(&mut self, h: f64) -> Result<usize, NewtonFailure> {
-        let alpha = match self.settings.quadrature {
-            Quadrature::AlphaPoint(a) => a,
-            Quadrature::Trapezoidal => 0.5,
-        };
-        let n = self.nodes.len();
-        let fixed = self.held_dofs()?;
-        if self.tangent_pattern.is_none() {
-            self.tangent_pattern =
-                Some(TangentPattern::new(&self.shape, n).map_err(|cause| NewtonFailure { point: None, cause })?);
-        }
-        let (x, v, m) = (&self.nodes.position, &self.nodes.velocity, &self.nodes.mass);
-        let momentum: Vec<Vector3<f64>> = (0..n).map(|a| v[a] * m[a]).collect();
-        let external = self.external_forces();
-        let y: Vec<Vector3<f64>> = (0..n).map(|a| x[a] + v[a] * h).collect();
-        let e = self.evaluate_step(&y, alpha, h, &momentum, &external, &fixed)?;
-        let mass_over_h: Vec<f64> = m.iter().map(|m| m / h).collect();
-        let pattern = self.tangent_pattern.as_ref().expect("built above");
+    /// The Newton direction at an evaluation: assemble `T = M/h + h alpha (1 - alpha) K`,
+    /// factorise and solve `T d = -R`.
+    fn newton_direction(&self, setup: &NewtonSetup, e: &Evaluation) -> Result<Vec<Vector3<f64>>, NewtonFailure> {
+        let pattern = self.tangent_pattern.as_ref().expect("built by newton_setup");
         let values = pattern.assemble(
             &self.shape,
             &self.points.deformation_at_reconnection,
             &self.points.reference_volume,
             &e.tangents,
-            &mass_over_h,
-            h * alpha * (1.0 - alpha),
-            &fixed,
+            &setup.mass_over_h,
+            setup.h * setup.alpha * (1.0 - setup.alpha),
+            &setup.fixed,
         );
         let mut delta: Vec<f64> = e.residual.iter().flat_map(|r| [-r.x, -r.y, -r.z]).collect();
         pattern.solve(&values, &mut delta).map_err(|cause| NewtonFailure { point: None, cause })?;
-        Ok(pattern.nonzeros())
+        Ok(delta.chunks(3).map(|c| Vector3::new(c[0], c[1], c[2])).collect())
+    }
+
+    /// One Newton iteration from the predictor, for benchmarks: evaluation with tangents,
+    /// assembly, numeric factorisation and solve. Returns the tangent's stored entries.
+    pub fn newton_iteration(&mut self, h: f64) -> Result<usize, NewtonFailure> {
+        let setup = self.newton_setup(h)?;
+        let e = self.evaluate_step(&self.predictor(h), &setup)?;
+        self.newton_direction(&setup, &e)?;
+        Ok(self.tangent_pattern.as_ref().expect("built by newton_setup").nonzeros())
     }
 
     /// Newton on `R(y) = 0` for one step of size `h` with a line search on `Phi`. Returns the
     /// kernel of the step (positions, velocities, committed updates) and the residual norms
     /// of its iterations.
     pub(crate) fn newton_step(&mut self, h: f64) -> Result<(StepKernel, Vec<f64>), NewtonFailure> {
-        let alpha = match self.settings.quadrature {
-            Quadrature::AlphaPoint(a) => a,
-            Quadrature::Trapezoidal => unreachable!("explicit quadrature"),
-        };
+        debug_assert!(!self.settings.quadrature.is_explicit(), "explicit quadrature");
+        let setup = self.newton_setup(h)?;
+        let alpha = setup.alpha;
         let n = self.nodes.len();
-        let fixed = self.held_dofs()?;
-        if self.tangent_pattern.is_none() {
-            let pattern = TangentPattern::new(&self.shape, n).map_err(|cause| NewtonFailure { point: None, cause })?;
-            self.tangent_pattern = Some(pattern);
-        }
+        let mut y = self.predictor(h);
+        let mut current = self.evaluate_step(&y, &setup)?;
         let (x, v, m) = (&self.nodes.position, &self.nodes.velocity, &self.nodes.mass);
-        let momentum: Vec<Vector3<f64>> = (0..n).map(|a| v[a] * m[a]).collect();
-        let external = self.external_forces();
-        let mass_over_h: Vec<f64> = m.iter().map(|m| m / h).collect();
-        // Predictor: the motion at the current velocity (admissible: v is).
-        let mut y: Vec<Vector3<f64>> = (0..n).map(|a| x[a] + v[a] * h).collect();
-        let mut current = self.evaluate_step(&y, alpha, h, &momentum, &external, &fixed)?;
+        let momentum = &setup.momentum;
         let scale = deterministic_sum(n, |a| momentum[a].norm_squared()).sqrt()
             + h * deterministic_sum(n, |a| current.force[a].norm_squared()).sqrt()
             + f64::MIN_POSITIVE;
@@ -193,26 +199,14 @@ impl Simulation {
                     ),
                 });
             }
-            let pattern = self.tangent_pattern.as_ref().expect("built above");
-            let values = pattern.assemble(
-                &self.shape,
-                &self.points.deformation_at_reconnection,
-                &self.points.reference_volume,
-                &current.tangents,
-                &mass_over_h,
-                h * alpha * (1.0 - alpha),
-                &fixed,
-            );
-            let mut delta: Vec<f64> = current.residual.iter().flat_map(|r| [-r.x, -r.y, -r.z]).collect();
-            pattern.solve(&values, &mut delta).map_err(|cause| NewtonFailure { point: None, cause })?;
-            let direction: Vec<Vector3<f64>> = delta.chunks(3).map(|c| Vector3::new(c[0], c[1], c[2])).collect();
+            let direction = self.newton_direction(&setup, &current)?;
             let slope = deterministic_sum(n, |a| current.residual[a].dot(&direction[a]));
             // Backtracking on Phi; near convergence Phi's decrease drowns in round-off, and a
             // step that lowers the residual is taken.
             let mut s = 1.0;
             let accepted = loop {
                 let trial: Vec<Vector3<f64>> = (0..n).map(|a| y[a] + direction[a] * s).collect();
-                let evaluation = self.evaluate_step(&trial, alpha, h, &momentum, &external, &fixed);
+                let evaluation = self.evaluate_step(&trial, &setup);
                 if let Ok(e) = evaluation {
                     let armijo = e.functional <= current.functional + 1e-4 * s * slope;
                     let flat = (e.functional - current.functional).abs()
@@ -247,14 +241,11 @@ impl Simulation {
         self.constraints.apply(&mut velocity);
         // The committed state: the return at the end-of-step deformation (exact for elastic
         // materials; the midpoint rule governs the mechanical potential).
-        let (point_position, step_gradient) = self.shape.map_points(&y);
-        let deformation: Vec<Matrix3<f64>> =
-            step_gradient.par_iter().zip(&self.points.deformation_at_reconnection).map(|(g, fr)| g * fr).collect();
+        let (point_position, deformation) = self.step_mapping(&y);
         let (updates, kept_going) =
             self.constitutive_updates(&deformation, h).map_err(|e| NewtonFailure { point: e.point, cause: e.cause })?;
-        let first_piola: Vec<Matrix3<f64>> = updates.iter().map(|u| u.first_piola).collect();
-        let internal = self.shape.internal_force(&self.force_stress(&first_piola), n);
-        let force: Vec<Vector3<f64>> = internal.iter().zip(&external).map(|(fi, fe)| fi + fe).collect();
+        let NewtonSetup { external, .. } = setup;
+        let (first_piola, force) = self.forces_of(&updates, &external);
         self.external_work += deterministic_sum(n, |a| external[a].dot(&(y[a] - x[a])));
         Ok((
             StepKernel {

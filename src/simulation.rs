@@ -409,6 +409,42 @@ impl Simulation {
         self.nodes.force = internal.iter().zip(&self.nodes.external_force).map(|(fi, fe)| fi + fe).collect();
     }
 
+    /// The update of a failed material point: no stress, and its state no longer evolves.
+    pub(crate) fn inert_update(&self, i: usize) -> Update {
+        let p = &self.points;
+        Update {
+            first_piola: Matrix3::zeros(),
+            cauchy: Matrix3::zeros(),
+            state: p.internal[i],
+            stored_energy: 0.0,
+            dissipated_energy: 0.0,
+            plastic_power: 0.0,
+            wave_speed: p.wave_speed[i],
+        }
+    }
+
+    /// The step mapping to nodal positions `x`: material-point positions and
+    /// `F_p = (sum_a x_a (x) grad N_a) F_{p,r}`.
+    pub(crate) fn step_mapping(&self, x: &[Vector3<f64>]) -> (Vec<Vector3<f64>>, Vec<Matrix3<f64>>) {
+        let (point_position, step_gradient) = self.shape.map_points(x);
+        let deformation =
+            step_gradient.par_iter().zip(&self.points.deformation_at_reconnection).map(|(g, fr)| g * fr).collect();
+        (point_position, deformation)
+    }
+
+    /// First Piola stresses of `updates` and the nodal forces they give with `external`:
+    /// `f_a = -sum_p V_p0 P_p F_{p,r}^T grad N_a + f_ext,a`.
+    pub(crate) fn forces_of(
+        &self,
+        updates: &[Update],
+        external: &[Vector3<f64>],
+    ) -> (Vec<Matrix3<f64>>, Vec<Vector3<f64>>) {
+        let first_piola: Vec<Matrix3<f64>> = updates.par_iter().map(|u| u.first_piola).collect();
+        let internal = self.shape.internal_force(&self.force_stress(&first_piola), self.nodes.len());
+        let force = internal.par_iter().zip(external).map(|(fi, fe)| fi + fe).collect();
+        (first_piola, force)
+    }
+
     /// Constitutive updates at trial deformation gradients (nothing is committed), and the
     /// points that `--keep-going` fails because their update failed.
     pub(crate) fn constitutive_updates(
@@ -417,16 +453,7 @@ impl Simulation {
         h: f64,
     ) -> Result<(Vec<Update>, Vec<usize>), SolverError> {
         let p = &self.points;
-        // A failed point carries no stress and its state no longer evolves.
-        let inert = |i: usize| Update {
-            first_piola: Matrix3::zeros(),
-            cauchy: Matrix3::zeros(),
-            state: p.internal[i],
-            stored_energy: 0.0,
-            dissipated_energy: 0.0,
-            plastic_power: 0.0,
-            wave_speed: p.wave_speed[i],
-        };
+        let inert = |i: usize| self.inert_update(i);
         let results: Vec<Result<Update, (usize, String)>> = (0..p.len())
             .into_par_iter()
             .map(|i| {
@@ -511,19 +538,15 @@ impl Simulation {
             (0..n).into_par_iter().map(|a| self.nodes.position[a] + velocity_mid[a] * h).collect();
 
         // Step mapping and constitutive updates at x_{k+1} (trial).
-        let (point_position, step_gradient) = self.shape.map_points(&next_position);
-        let deformation: Vec<Matrix3<f64>> =
-            step_gradient.par_iter().zip(&self.points.deformation_at_reconnection).map(|(g, fr)| g * fr).collect();
+        let (point_position, deformation) = self.step_mapping(&next_position);
         let t_kinematics = clock.elapsed().as_secs_f64();
         let (updates, kept_going) = self.constitutive_updates(&deformation, h)?;
         let t_constitutive = clock.elapsed().as_secs_f64();
 
         // p_{k+1} = D2 L_k: m v_{k+1} = m (x_{k+1} - x_k) / h + h w_1 f(x_{k+1}).
-        let first_piola: Vec<Matrix3<f64>> = updates.par_iter().map(|u| u.first_piola).collect();
-        let internal = self.shape.internal_force(&self.force_stress(&first_piola), n);
         let external = self.external_forces();
+        let (first_piola, force) = self.forces_of(&updates, &external);
         let w1 = quadrature.end_weight();
-        let force: Vec<Vector3<f64>> = internal.par_iter().zip(&external).map(|(fi, fe)| fi + fe).collect();
         let mut velocity: Vec<Vector3<f64>> =
             (0..n).into_par_iter().map(|a| velocity_mid[a] + force[a] * (h * w1 * inv_mass[a])).collect();
         let unconstrained = if prescribed { velocity.clone() } else { Vec::new() };

@@ -11,6 +11,7 @@
 //! the material points of its node in a fixed order: deterministic for any thread count).
 
 use crate::action::ShapeFunctions;
+use crate::neighbourhoods::NodePairs;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::Side;
@@ -24,6 +25,8 @@ pub struct TangentPattern {
     /// Node `b`'s coupled nodes `a <= b`, increasing: `adjacency[offsets[b]..offsets[b + 1]]`.
     offsets: Vec<usize>,
     adjacency: Vec<u32>,
+    /// The node -> pair transpose of the neighbourhoods the pattern was built from.
+    node_pairs: NodePairs,
     symbolic: SymbolicSparseColMat<usize>,
     cholesky: SymbolicLlt<usize>,
 }
@@ -77,7 +80,7 @@ impl TangentPattern {
         }
         let symbolic = SymbolicSparseColMat::new_checked(dofs, dofs, col_ptr, None, row_idx);
         let cholesky = SymbolicLlt::try_new(symbolic.as_ref(), Side::Upper).map_err(|e| format!("{e:?}"))?;
-        Ok(Self { dofs, offsets, adjacency, symbolic, cholesky })
+        Ok(Self { dofs, offsets, adjacency, node_pairs, symbolic, cholesky })
     }
 
     /// Stored entries (upper triangle).
@@ -100,8 +103,7 @@ impl TangentPattern {
         fixed: &[bool],
     ) -> Vec<f64> {
         let h = &shape.neighbourhoods;
-        let n_nodes = self.offsets.len() - 1;
-        let node_pairs = h.node_pairs(n_nodes);
+        let (n_nodes, node_pairs) = (self.offsets.len() - 1, &self.node_pairs);
         let columns: Vec<Vec<f64>> = (0..n_nodes)
             .into_par_iter()
             .map_init(
