@@ -163,7 +163,14 @@ fn own_body_fallback(
         &mut LmeScratch::default(),
     )
     .ok()?;
-    Some((values, gradients, report, own_pairs))
+    // A degenerate own neighbourhood (one or two nodes) gives non-finite functions: no fallback.
+    finite_functions(&values, &gradients).then_some((values, gradients, report, own_pairs))
+}
+
+/// Whether LME values and gradients are all finite (a neighbourhood of one or two nodes, or
+/// of nodes on a line, has a singular dual Hessian and yields NaN without a Newton failure).
+fn finite_functions(values: &[f64], gradients: &[Vector3<f64>]) -> bool {
+    values.iter().all(|v| v.is_finite()) && gradients.iter().all(|g| g.iter().all(|x| x.is_finite()))
 }
 
 /// The position, within material point `p`'s neighbourhood, of its nearest node (`None` for an
@@ -287,9 +294,7 @@ impl ShapeFunctions {
                     // Non-finite functions (a degenerate neighbourhood of one or two nodes)
                     // are a failure like any other.
                     let first = first.and_then(|report| {
-                        let finite = values[range.clone()].iter().all(|v| v.is_finite())
-                            && gradients[range.clone()].iter().all(|g| g.iter().all(|x| x.is_finite()));
-                        if finite {
+                        if finite_functions(&values[range.clone()], &gradients[range.clone()]) {
                             Ok(report)
                         } else {
                             Err(LmeError::NotConverged { residual: f64::NAN, iterations: report.iterations })
@@ -601,5 +606,35 @@ pub fn correct_momenta(
                 *x += dw.cross(&(xa - centre));
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A point of body 0 on its single own node, with a node of body 1 nearby: the own-body
+    /// fallback has a singular dual Hessian there (its functions would be NaN), so it must not
+    /// be taken; a run that took it failed later on a non-finite nodal position.
+    #[test]
+    fn own_body_fallback_refuses_a_degenerate_neighbourhood() {
+        let node_position = [Vector3::new(0.0, 0.0, 0.0), Vector3::new(1e-3, 0.0, 0.0)];
+        let point_position = [Vector3::new(0.0, 0.0, 0.0)];
+        let spacing = [Vector3::repeat(1e-3)];
+        let c = Connectivity {
+            node_position: &node_position,
+            node_body: &[0, 1],
+            point_position: &point_position,
+            point_body: &[0],
+            point_spacing: &spacing,
+            contact_radius: 1e-3,
+            lme_tolerance: 1e-6,
+            backend: SearchBackend::CellList,
+            keep_going: true,
+            point_failed: &[false],
+        };
+        let neighbourhoods = Neighbourhoods { point_offsets: vec![0, 2], pair_node: vec![0, 1], chunks: Vec::new() };
+        let mut multiplier = Vector3::zeros();
+        assert!(own_body_fallback(&c, &neighbourhoods, 0, &LmeSettings::default(), &mut multiplier).is_none());
     }
 }
