@@ -205,8 +205,17 @@ pub fn ballistic_limit(args: &LimitArgs) -> Result<()> {
     });
     let mut rows = String::from("thickness_mm,ballistic_limit,not_perforating,perforating,runs\n");
     let mut points = Vec::new();
+    // A thickness whose bisection stopped on a failed run is reported; the others are written.
+    let mut failed = Vec::new();
     for r in results {
-        let (h, b, runs) = r?;
+        let (h, b, runs) = match r {
+            Ok(found) => found,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                failed.push(e);
+                continue;
+            }
+        };
         println!(
             "thickness {h} mm: ballistic limit {:.1} m/s (no perforation at {:.1}, perforation at {:.1}; {runs} runs)",
             b.limit(),
@@ -229,7 +238,10 @@ pub fn ballistic_limit(args: &LimitArgs) -> Result<()> {
     for p in figure.write(&out.join("ballistic-limit"))? {
         println!("wrote {}", p.display());
     }
-    Ok(())
+    match failed.into_iter().next() {
+        Some(first) => Err(first.context("a bisection stopped on a failed run (the other thicknesses are written)")),
+        None => Ok(()),
+    }
 }
 
 /// `otm-var convergence`.
