@@ -16,11 +16,24 @@ pub enum Constraint {
     Symmetry(Vector3<f64>),
 }
 
-/// Every constrained node with its constraint (a node may appear more than once).
+/// A rigid, fixed, frictionless wall: the plane through `point` with unit `normal` pointing
+/// into the body, which none of the body's `nodes` may cross; a node within `tolerance` of
+/// it is on it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RigidWall {
+    pub point: Vector3<f64>,
+    pub normal: Vector3<f64>,
+    pub nodes: std::ops::Range<usize>,
+    pub tolerance: f64,
+}
+
+/// Every constrained node with its constraint (a node may appear more than once), and the
+/// rigid walls.
 #[derive(Clone, Debug, Default)]
 pub struct Constraints {
     pub node: Vec<u32>,
     pub constraint: Vec<Constraint>,
+    pub walls: Vec<RigidWall>,
 }
 
 impl Constraints {
@@ -39,6 +52,26 @@ impl Constraints {
             let tolerance = bc.region.tolerance.unwrap_or(1e-6 * (hi - lo).norm());
             let (point, normal) = bc.region.plane().expect("validated: one selector");
             let (point, normal) = (Vector3::from(point), Vector3::from(normal));
+            if bc.wall {
+                // The normal points into the body: towards its nodes' centroid.
+                let centroid = nodes.iter().sum::<Vector3<f64>>() / nodes.len() as f64;
+                let normal = if (centroid - point).dot(&normal) >= 0.0 { normal } else { -normal };
+                if let Some(k) = nodes.iter().position(|x| (x - point).dot(&normal) < -tolerance) {
+                    return Err(CaseError {
+                        file: loaded.path.display().to_string(),
+                        key: format!("boundary[{i}].where"),
+                        line: None,
+                        reason: format!(
+                            "body `{}` crosses its rigid wall at the start (node {} is {:.3e} m beyond the plane)",
+                            bc.body,
+                            k,
+                            -(nodes[k] - point).dot(&normal)
+                        ),
+                    });
+                }
+                c.walls.push(RigidWall { point, normal, nodes: body.nodes.clone(), tolerance });
+                continue;
+            }
             let constraint = if bc.symmetry {
                 Constraint::Symmetry(normal)
             } else {
@@ -105,5 +138,44 @@ impl Constraints {
 
     pub fn is_empty(&self) -> bool {
         self.node.is_empty()
+    }
+
+    /// The rigid walls on the step's mid velocities `v` (mass `m`) from positions `x`: a
+    /// node whose step `x + h v` would cross its wall gets the normal velocity that lands it
+    /// on the plane, `v_n = -(x - p).n / h`. For a node arriving from off the wall this is a
+    /// perfectly inelastic, frictionless impact, whose loss `m (|v|^2 - |v'|^2) / 2` is returned
+    /// (the work of the wall's impulses: first order in the spacing, the nodal mass of the
+    /// layer that arrives). A node already on the wall is merely held there by a force that
+    /// does no work (RATTLE's position projection), and nothing is booked for it.
+    pub fn apply_walls_to_step(&self, x: &[Vector3<f64>], h: f64, m: &[f64], v: &mut [Vector3<f64>]) -> f64 {
+        let mut impact_loss = 0.0;
+        for wall in &self.walls {
+            for a in wall.nodes.clone() {
+                let gap = (x[a] - wall.point).dot(&wall.normal);
+                let normal_velocity = v[a].dot(&wall.normal);
+                if gap + h * normal_velocity < 0.0 {
+                    let before = v[a].norm_squared();
+                    v[a] += wall.normal * (-gap / h - normal_velocity);
+                    if gap > wall.tolerance {
+                        impact_loss += 0.5 * m[a] * (before - v[a].norm_squared());
+                    }
+                }
+            }
+        }
+        impact_loss
+    }
+
+    /// The rigid walls on end-of-step velocities `v` at positions `x`: a node on its wall
+    /// keeps no velocity into it (RATTLE's velocity projection: the holding force does no
+    /// work, nothing is booked).
+    pub fn apply_walls_at(&self, x: &[Vector3<f64>], v: &mut [Vector3<f64>]) {
+        for wall in &self.walls {
+            for a in wall.nodes.clone() {
+                let normal_velocity = v[a].dot(&wall.normal);
+                if normal_velocity < 0.0 && (x[a] - wall.point).dot(&wall.normal) <= wall.tolerance {
+                    v[a] -= wall.normal * normal_velocity;
+                }
+            }
+        }
     }
 }

@@ -313,6 +313,11 @@ pub struct BoundaryCard {
     pub fix: Vec<Component>,
     #[serde(default)]
     pub symmetry: bool,
+    /// A rigid, fixed, frictionless wall on the selected plane (**ours**, beyond
+    /// CASE_FORMAT): no node of the body may cross it, wherever it comes from (a Taylor rod's
+    /// rim folding onto the anvil), not only the nodes on the plane at the start.
+    #[serde(default)]
+    pub wall: bool,
     /// Velocity the `fix`ed components are held at (default zero): loading by prescribed
     /// boundary velocity.
     pub velocity: Option<[f64; 3]>,
@@ -799,10 +804,23 @@ impl Case {
                     return Err((at("boundary", i, "where"), "plane normal must be non-zero".into()));
                 }
             }
-            if bc.fix.is_empty() && !bc.symmetry {
+            if bc.wall && (bc.symmetry || !bc.fix.is_empty() || bc.velocity.is_some()) {
+                return Err((
+                    at("boundary", i, "wall"),
+                    "a rigid wall takes no `fix`, `symmetry` or `velocity` (it is its own condition)".into(),
+                ));
+            }
+            if bc.wall && self.run.mode != Mode::Explicit {
+                return Err((
+                    at("boundary", i, "wall"),
+                    "rigid walls are explicit-only (the Newton step has no unilateral constraints); use --mode explicit"
+                        .into(),
+                ));
+            }
+            if bc.fix.is_empty() && !bc.symmetry && !bc.wall {
                 return Err((
                     at("boundary", i, "fix"),
-                    "a boundary condition needs `fix` components or `symmetry = true`".into(),
+                    "a boundary condition needs `fix` components, `symmetry = true` or `wall = true`".into(),
                 ));
             }
             if let Some(v) = bc.velocity {

@@ -637,6 +637,8 @@ impl Simulation {
         let prescribed = self.constraints.has_prescribed_velocity();
         let unconstrained_mid = if prescribed { velocity_mid.clone() } else { Vec::new() };
         self.constraints.apply(&mut velocity_mid);
+        let kick = kick_mass.unwrap_or(&self.nodes.mass);
+        let wall_work = -self.constraints.apply_walls_to_step(&self.nodes.position, h, kick, &mut velocity_mid);
         let next_position: Vec<Vector3<f64>> =
             (0..n).into_par_iter().map(|a| self.nodes.position[a] + velocity_mid[a] * h).collect();
 
@@ -654,10 +656,13 @@ impl Simulation {
             (0..n).into_par_iter().map(|a| velocity_mid[a] + force[a] * (h * w1 * inv_mass[a])).collect();
         let unconstrained = if prescribed { velocity.clone() } else { Vec::new() };
         self.constraints.apply(&mut velocity);
+        self.constraints.apply_walls_at(&next_position, &mut velocity);
         let t_forces = clock.elapsed().as_secs_f64();
-        let mut external_work = deterministic_sum(n, |a| {
-            (self.nodes.external_force[a] + external[a]).dot(&(next_position[a] - self.nodes.position[a])) * 0.5
-        });
+        // The walls' impulses do the work of the kinetic energy their impacts take.
+        let mut external_work = wall_work
+            + deterministic_sum(n, |a| {
+                (self.nodes.external_force[a] + external[a]).dot(&(next_position[a] - self.nodes.position[a])) * 0.5
+            });
         if prescribed {
             // Work of the reactions that hold prescribed velocities: the impulses of both
             // half-steps times the step's velocity (trapezoidal in the reaction force).
@@ -668,7 +673,6 @@ impl Simulation {
             });
         }
         // E_k = |y - x_k|^2_M / (2 h^2) + (U(x_k) + U(y)) / 2 with the masses of the kick.
-        let kick = kick_mass.unwrap_or(&self.nodes.mass);
         let kinetic = deterministic_sum(n, |a| 0.5 * kick[a] * velocity_mid[a].norm_squared());
         let p = &self.points;
         let stored_now = deterministic_sum(p.len(), |i| p.reference_volume[i] * p.stored_energy[i]);
@@ -996,6 +1000,7 @@ impl Simulation {
             }
         };
         self.constraints.apply(&mut self.nodes.velocity);
+        self.constraints.apply_walls_at(&self.nodes.position, &mut self.nodes.velocity);
         iterations
     }
 

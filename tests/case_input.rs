@@ -81,6 +81,15 @@ fn bad_inputs() -> Vec<(String, &'static str)> {
         ),
         (BASE.replace("[run]", "[run\n"), "t.toml:1: TOML syntax"),
         (
+            format!("{BASE}\n[[boundary]]\nbody = \"block\"\nwhere = {{ z_min = 0.0 }}\nwall = true\nfix = [\"z\"]\n"),
+            "key `boundary[0].wall`: a rigid wall takes no `fix`, `symmetry` or `velocity`",
+        ),
+        (
+            format!("{BASE}\n[[boundary]]\nbody = \"block\"\nwhere = {{ z_min = 0.0 }}\nwall = true\n")
+                .replace("output_interval = 1e-6", "output_interval = 1e-6\nmode = \"variational\""),
+            "key `boundary[0].wall`: rigid walls are explicit-only",
+        ),
+        (
             BASE.replace("model = \"hencky\"", "model = \"j2-thermoviscoplastic\""),
             "t.toml:6: key `materials[0]`: model j2-thermoviscoplastic needs `yield_stress`",
         ),
