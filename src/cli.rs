@@ -308,6 +308,13 @@ pub fn run(cli: Cli) -> Result<()> {
 
 /// Entry point of the binary: parse, run, report one line on failure.
 pub fn main() -> std::process::ExitCode {
+    // A closed stdout (`otm-var check CASE | head`) ends the process quietly, as any Unix
+    // tool does, instead of panicking in `println!` (Rust ignores SIGPIPE by default).
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of one signal before any thread is started.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
