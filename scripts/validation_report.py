@@ -12,6 +12,14 @@ figures = report.parent / "figures"
 figures.mkdir(parents=True, exist_ok=True)
 
 
+def energy_error(directory):
+    """The run's relative energy error from its summary.toml, as a percentage."""
+    summary = Path(directory) / "summary.toml"
+    if not summary.exists():
+        return "-"
+    return f"{100 * tomllib.loads(summary.read_text())['relative_energy_error']:.1f}%"
+
+
 def figure(path, name):
     if path.exists():
         shutil.copy(path, figures / name)
@@ -50,13 +58,16 @@ if sweep.exists():
     lines.append("`otm-var sweep cases/ballistics/quarter-1.27mm.toml --level LEVEL --speeds 100:400:50 "
                  "--thicknesses 0.8,1.0,1.27,1.6 --jobs 2`\n")
     lines.append("| H (mm) | v_i (m/s) | v_r (m/s) | perforated | hole area (mm^2) | plug (mg) | peak T (K) | "
-                 "points | eroded by --keep-going | wall (s) | status |")
-    lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
+                 "points | eroded by --keep-going | energy error | wall (s) | status |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in csv.DictReader(sweep.open()):
         lines.append(f"| {r['thickness_mm']} | {float(r['impact_speed']):.0f} | {float(r['residual_velocity']):.1f} | "
                      f"{r['perforated']} | {float(r['perforation_area']) * 1e6:.1f} | {float(r['plug_mass']) * 1e6:.1f} | "
-                     f"{float(r['peak_temperature']):.0f} | {r['material_points']} | {r['kept_going_failures']} | {float(r['wall_time']):.0f} | "
-                     f"{r['status']} |")
+                     f"{float(r['peak_temperature']):.0f} | {r['material_points']} | {r['kept_going_failures']} | "
+                     f"{energy_error(r['directory'])} | {float(r['wall_time']):.0f} | {r['status']} |")
+    lines.append("")
+    lines.append("Energy error: |E - E0| / E0 of the run's summary, E = kinetic + stored + dissipated - "
+                 "external work. Wall times were measured with other campaign runs sharing the two cores.")
     lines.append("")
     lines.append(figure(out / "sweep" / "residual-velocity.png", "residual-velocity.png"))
     lines.append(figure(out / "sweep" / "perforation-area.png", "perforation-area.png"))
@@ -130,7 +141,9 @@ if taylor.exists():
     lines.append(f"Final length {ty.get('final_length', float('nan')) * 1e3:.2f} mm "
                  f"(L/L0 = {ty.get('length_ratio', float('nan')):.3f}), mushroom diameter "
                  f"{ty.get('mushroom_diameter', float('nan')) * 1e3:.2f} mm (D/D0 = {ty.get('diameter_ratio', float('nan')):.3f}); "
-                 f"{t['material_points']} material points, {t['steps']} steps, {t['wall_time']:.0f} s.\n")
+                 f"{t['material_points']} material points, {t['steps']} steps, {t['wall_time']:.0f} s; "
+                 f"energy error {100 * t['relative_energy_error']:.1f}% (the nodal impacts on the rigid wall are "
+                 f"booked as its work).\n")
     lines.append(figure(out / "taylor" / "energy.png", "taylor-energy.png"))
 
 report.write_text("\n".join(lines) + "\n")
