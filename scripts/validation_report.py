@@ -12,12 +12,21 @@ figures = report.parent / "figures"
 figures.mkdir(parents=True, exist_ok=True)
 
 
+def run_summary(directory):
+    summary = Path(directory) / "summary.toml"
+    return tomllib.loads(summary.read_text()) if summary.exists() else None
+
+
 def energy_error(directory):
     """The run's relative energy error from its summary.toml, as a percentage."""
-    summary = Path(directory) / "summary.toml"
-    if not summary.exists():
-        return "-"
-    return f"{100 * tomllib.loads(summary.read_text())['relative_energy_error']:.1f}%"
+    t = run_summary(directory)
+    return "-" if t is None else f"{100 * t['relative_energy_error']:.1f}%"
+
+
+def outcome(directory, perforated):
+    """The run's verdict (perforated, stopped, undecided at the end time, ...)."""
+    t = run_summary(directory)
+    return perforated if t is None else t.get("ballistics", {}).get("outcome", perforated)
 
 
 def figure(path, name):
@@ -57,16 +66,18 @@ if sweep.exists():
     lines.append("## Residual velocity and perforation area\n")
     lines.append("`otm-var sweep cases/ballistics/quarter-1.27mm.toml --level LEVEL --speeds 100:400:50 "
                  "--thicknesses 0.8,1.0,1.27,1.6 --jobs 2`\n")
-    lines.append("| H (mm) | v_i (m/s) | v_r (m/s) | perforated | hole area (mm^2) | plug (mg) | peak T (K) | "
+    lines.append("| H (mm) | v_i (m/s) | v_r (m/s) | outcome | hole area (mm^2) | plug (mg) | peak T (K) | "
                  "points | eroded by --keep-going | energy error | wall (s) | status |")
     lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in csv.DictReader(sweep.open()):
         lines.append(f"| {r['thickness_mm']} | {float(r['impact_speed']):.0f} | {float(r['residual_velocity']):.1f} | "
-                     f"{r['perforated']} | {float(r['perforation_area']) * 1e6:.1f} | {float(r['plug_mass']) * 1e6:.1f} | "
+                     f"{outcome(r['directory'], r['perforated'])} | {float(r['perforation_area']) * 1e6:.1f} | {float(r['plug_mass']) * 1e6:.1f} | "
                      f"{float(r['peak_temperature']):.0f} | {r['material_points']} | {r['kept_going_failures']} | "
                      f"{energy_error(r['directory'])} | {float(r['wall_time']):.0f} | {r['status']} |")
     lines.append("")
-    lines.append("Energy error: |E - E0| / E0 of the run's summary, E = kinetic + stored + dissipated - "
+    lines.append("Outcome: `perforated` (left the plate with a steady velocity), `stopped` (turned back), "
+                 "`undecided at the end time` (still moving forward at 150 us: counted as not perforating "
+                 "by the fit and the bisection). Energy error: |E - E0| / E0 of the run's summary, E = kinetic + stored + dissipated - "
                  "external work. Wall times were measured with other campaign runs sharing the two cores.")
     lines.append("")
     lines.append(figure(out / "sweep" / "residual-velocity.png", "residual-velocity.png"))
