@@ -13,7 +13,9 @@ OUT=out/validation
 cargo build --release --quiet
 mkdir -p "$OUT"
 cp target/release/otm-var "$OUT/otm-var"
+# Every start of the campaign appends the solver's commit: a resumed campaign lists them all.
 git rev-parse --short HEAD > "$OUT/commit.txt" 2>/dev/null || true
+tail -n 1 "$OUT/commits.txt" 2>/dev/null | grep -qx "$(cat "$OUT/commit.txt")" || cat "$OUT/commit.txt" >> "$OUT/commits.txt"
 BIN=$OUT/otm-var
 mkdir -p "$OUT/sweep" "$OUT/ballistic-limit" "$OUT/convergence" "$OUT/sensitivity"
 # Every run with --keep-going: a material point left outside the hull of its nodes (or with a

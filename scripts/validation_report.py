@@ -42,7 +42,14 @@ lines = ["# Validation: the ballistic campaign\n",
 commit = out / "commit.txt"
 if commit.exists():
     ran = commit.read_text().strip()
-    lines.append(f"Campaign run with the solver of commit `{ran}`.\n")
+    history = out / "commits.txt"
+    started = history.read_text().split() if history.exists() else [ran]
+    if len(started) > 1:
+        lines.append("The campaign was resumed with later solvers; its runs were made with those of commits "
+                     + ", ".join(f"`{c}`" for c in started) + " (`git log` says what changed between them; "
+                     "a finished run is never redone).\n")
+    else:
+        lines.append(f"Campaign run with the solver of commit `{ran}`.\n")
     import subprocess
     changes = subprocess.run(["git", "log", "--oneline", f"{ran}..HEAD", "--", "src", "cases/ballistics", "variational"],
                              capture_output=True, text=True).stdout.strip().splitlines()
