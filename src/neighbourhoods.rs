@@ -62,11 +62,20 @@ pub struct CellList {
     dims: [usize; 3],
     /// Nodes of row `j + n_j k` are `sorted[row_start[row]..row_start[row + 1]]`.
     row_start: Vec<u32>,
+    /// Nodes of cell `i + n_i row` are `sorted[cell_start[cell]..cell_start[cell + 1]]`, kept
+    /// when the grid has at most `DENSE_CELLS_PER_NODE` cells per node (near-uniform clouds:
+    /// a lookup instead of a bisection per row).
+    cell_start: Option<Vec<u32>>,
     /// (cell index `i` along the row, position, node), sorted by row, `i`, node.
     sorted: Vec<(u32, Vector3<f64>, u32)>,
     /// Per node: ordering-grid cell times the node count, plus the node index.
     order: Vec<u64>,
+    /// The search grid is the ordering grid (near-uniform clouds): a scan is already in order.
+    scan_is_ordered: bool,
 }
+
+/// Largest grid, in cells per node, indexed densely (4 bytes per cell).
+const DENSE_CELLS_PER_NODE: f64 = 16.0;
 
 /// Grid dimensions over `extent` with cells of `cell`.
 fn grid_dims(extent: &Vector3<f64>, cell: f64) -> [usize; 3] {
@@ -138,7 +147,19 @@ impl CellList {
         for r in 0..n_rows {
             sorted[row_start[r] as usize..row_start[r + 1] as usize].sort_by_key(|e| e.0);
         }
-        Self { origin: lo, inv_cell, dims, row_start, sorted, order }
+        let n_cells = n_rows * dims[0];
+        let cell_start = (n_cells as f64 <= DENSE_CELLS_PER_NODE * positions.len().max(1) as f64 + 64.0).then(|| {
+            let mut start = vec![0u32; n_cells + 1];
+            // `sorted` runs by row, then cell: by linear cell index.
+            for c in &cells {
+                start[c[0] + dims[0] * (c[1] + dims[1] * c[2]) + 1] += 1;
+            }
+            for c in 0..n_cells {
+                start[c + 1] += start[c];
+            }
+            start
+        });
+        Self { origin: lo, inv_cell, dims, row_start, cell_start, sorted, order, scan_is_ordered: cell == order_cell }
     }
 }
 
@@ -172,9 +193,20 @@ impl CellList {
         for k in z0 as usize..=z1 as usize {
             for j in y0 as usize..=y1 as usize {
                 let row = j + self.dims[1] * k;
-                let nodes = &self.sorted[self.row_start[row] as usize..self.row_start[row + 1] as usize];
-                let first = nodes.partition_point(|e| e.0 < x0);
-                for (_, p, id) in nodes[first..].iter().take_while(|e| e.0 <= x1) {
+                let nodes = match &self.cell_start {
+                    Some(start) => {
+                        let first = self.dims[0] * row + x0 as usize;
+                        let last = self.dims[0] * row + x1 as usize;
+                        &self.sorted[start[first] as usize..start[last + 1] as usize]
+                    }
+                    None => {
+                        let row_nodes = &self.sorted[self.row_start[row] as usize..self.row_start[row + 1] as usize];
+                        let first = row_nodes.partition_point(|e| e.0 < x0);
+                        let end = first + row_nodes[first..].partition_point(|e| e.0 <= x1);
+                        &row_nodes[first..end]
+                    }
+                };
+                for (_, p, id) in nodes {
                     let offset = p - x;
                     if keep(*id, &offset) {
                         out.push(item(*id, &offset));
@@ -182,7 +214,9 @@ impl CellList {
                 }
             }
         }
-        out[before..].sort_unstable_by_key(|e| self.order[node_of(e) as usize]);
+        if !self.scan_is_ordered {
+            out[before..].sort_unstable_by_key(|e| self.order[node_of(e) as usize]);
+        }
     }
 }
 
@@ -325,14 +359,20 @@ impl Neighbourhoods {
                     let (s2, c2) = (semi_axes.x * semi_axes.x, query.contact_radius * query.contact_radius);
                     // A hair wider than the support, so that rounding at its edge loses no node.
                     let half_extent = semi_axes.map(|s| s.max(query.contact_radius) * (1.0 + 1e-9));
+                    let bounding = semi_axes.max().max(query.contact_radius);
+                    let r2 = bounding * bounding;
                     let keep = |a: u32, offset: &Vector3<f64>| {
-                        if query.node_body[a as usize] != own {
-                            offset.norm_squared() <= c2
-                        } else if isotropic {
-                            offset.norm_squared() <= s2
-                        } else {
-                            offset.component_mul(&inverse_axes).norm_squared() <= 1.0
-                        }
+                        // The bounding sphere first: it spares most nodes of the box their body
+                        // lookup.
+                        let d2 = offset.norm_squared();
+                        d2 <= r2
+                            && if query.node_body[a as usize] != own {
+                                d2 <= c2
+                            } else if isotropic {
+                                d2 <= s2
+                            } else {
+                                offset.component_mul(&inverse_axes).norm_squared() <= 1.0
+                            }
                     };
                     let before = nodes.len();
                     index.in_box(x, &half_extent, keep, &mut nodes);

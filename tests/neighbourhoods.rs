@@ -109,3 +109,40 @@ fn thread_count_does_not_change_neighbourhoods() {
         .install(|| Neighbourhoods::build(&q, SearchBackend::CellList));
     assert_eq!(one, two);
 }
+
+/// A cloud whose bounding box is mostly empty (a far cluster, as a graded plate's coarse rim
+/// or a flying fragment makes): the cell list takes its sparse path (rows and bisection, the
+/// dense grid would have 1.3 M cells for 3 050 nodes) and must still equal the brute force.
+#[test]
+fn sparse_cell_list_equals_brute_force() {
+    let mut rng = StdRng::seed_from_u64(23);
+    let mut node_position: Vec<Vector3<f64>> =
+        (0..3000).map(|_| Vector3::from_fn(|_, _| rng.random_range(0.0..1.0))).collect();
+    node_position.extend((0..50).map(|_| Vector3::from_fn(|_, _| rng.random_range(40.0..41.0))));
+    let node_body = vec![0; node_position.len()];
+    let mut point_position: Vec<Vector3<f64>> =
+        (0..2000).map(|_| Vector3::from_fn(|_, _| rng.random_range(0.0..1.0))).collect();
+    point_position.extend((0..20).map(|_| Vector3::from_fn(|_, _| rng.random_range(40.2..40.8))));
+    let point_body = vec![0; point_position.len()];
+    // Needle supports along x, as the graded plates' rims have.
+    let support: Vec<Vector3<f64>> = point_position
+        .iter()
+        .map(|x| if x.x > 10.0 { Vector3::repeat(0.6) } else { Vector3::new(0.3, 0.06, 0.06) })
+        .collect();
+    let q = NeighbourQuery {
+        node_position: &node_position,
+        node_body: &node_body,
+        point_position: &point_position,
+        point_body: &point_body,
+        support: &support,
+        contact_radius: 0.0,
+    };
+    let expected = brute_force(&q);
+    let h = Neighbourhoods::build(&q, SearchBackend::CellList);
+    for (p, expected_nodes) in expected.iter().enumerate() {
+        let mut found = h.nodes_of(p).to_vec();
+        found.sort_unstable();
+        assert_eq!(&found, expected_nodes, "point {p}");
+    }
+    assert!(expected.iter().skip(2000).all(|n| n.len() >= 4), "the far cluster's points must have neighbours");
+}
