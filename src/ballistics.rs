@@ -387,7 +387,11 @@ impl BallisticMonitor {
     }
 
     /// The projectile's centre of mass is beyond the rear face and no point of the projectile
-    /// is within the contact distance of the plate's main piece.
+    /// is within the contact distance of the plate's main piece, counting only the main piece's
+    /// points within one projectile diameter behind the rear face: debris seized onto the
+    /// projectile and still linked to the plate by a strand of stretched points does not hold
+    /// it (a sphere at 370 m/s, 50 mm past the plate, had stayed "in contact" that way)
+    /// **(ours)**.
     fn has_left_plate(&self, sim: &Simulation) -> bool {
         let g = &self.geometry;
         let points = &sim.points;
@@ -397,12 +401,15 @@ impl BallisticMonitor {
         }
         let plate = sim.bodies[g.plate].points.clone();
         let f = fragments(points, plate.clone());
+        // The window is four projectile radii: half of it is one diameter.
+        let behind = g.rear_face + 0.5 * g.window;
         let main: Vec<Vector3<f64>> = f
             .piece
             .iter()
             .enumerate()
             .filter(|(_, k)| **k == Some(f.main))
             .map(|(i, _)| points.position[plate.start + i])
+            .filter(|x| x.dot(&g.axis) <= behind)
             .collect();
         let index = CellList::new(&main, g.contact_distance);
         let mut found = Vec::new();

@@ -879,7 +879,9 @@ impl Simulation {
             let (kinetic_before, momentum_before, angular_before) = self.nodal_kinetics();
             self.shape = self.build_shape_functions()?;
             self.tangent_pattern = None;
-            let orphans = std::mem::take(&mut self.shape.orphans);
+            // Points already failed that again have no max-ent functions are not counted again.
+            let orphans: Vec<usize> =
+                std::mem::take(&mut self.shape.orphans).into_iter().filter(|&p| !self.points.failed[p]).collect();
             fail_points(&mut self.points, &orphans);
             self.kept_going_total += orphans.len() as u64;
             orphan_count = orphans.len();

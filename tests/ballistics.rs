@@ -2,7 +2,9 @@
 //! runs of the campaign's cases.
 
 use nalgebra::Vector3;
-use otm_var::ballistics::{axial_velocity, fragments, perforation_area, plug_mass, ImpactGeometry};
+use otm_var::ballistics::{
+    axial_velocity, fragments, perforation_area, plug_mass, BallisticMonitor, ImpactGeometry, Verdict,
+};
 use otm_var::case::{LoadedCase, Override};
 use otm_var::simulation::Simulation;
 use std::f64::consts::PI;
@@ -98,6 +100,50 @@ fn a_free_projectile_gives_its_velocity() {
     }
     let v = axial_velocity(&sim.points, sim.bodies[g.projectile].points.clone(), &g.axis);
     assert!((v - 250.0).abs() < 1e-9 * 250.0, "free projectile at {v} m/s");
+}
+
+/// The plate pulled into a cone 30 mm deep about the axis (links stretched 1.8x, so it stays
+/// one piece) with the projectile resting on its tip, 26 mm past the rear face: the plate
+/// material near the projectile is a strand of the main piece far behind the plate, which
+/// does not hold it; the projectile has left the plate (a seized strand had kept a Gc x 0.5
+/// run "in contact" at 370 m/s to its end).
+#[test]
+fn a_strand_of_plate_far_behind_it_does_not_hold_the_projectile() {
+    let mut sim = Simulation::new(&ballistic_case("quarter-1.27mm.toml", "coarse", &[])).unwrap();
+    let g = ImpactGeometry::of(&sim).unwrap();
+    // The monitor takes the plate's rear face at the start, as in a run.
+    let mut monitor = BallisticMonitor::new(&sim).unwrap();
+    let (depth, cone_radius) = (30e-3, 20e-3);
+    let pull = |x: Vector3<f64>, reference: Vector3<f64>| {
+        let r = reference - g.impact_point;
+        let radial = (r - g.axis * r.dot(&g.axis)).norm();
+        x + g.axis * depth * (1.0 - radial / cone_radius).max(0.0)
+    };
+    for p in sim.bodies[g.plate].points.clone() {
+        sim.points.position[p] = pull(sim.points.position[p], sim.points.reference_position[p]);
+    }
+    for a in sim.bodies[g.plate].nodes.clone() {
+        sim.nodes.position[a] = pull(sim.nodes.position[a], sim.nodes.position[a]);
+    }
+    for p in sim.bodies[g.projectile].points.clone() {
+        sim.points.position[p] += g.axis * depth;
+    }
+    for a in sim.bodies[g.projectile].nodes.clone() {
+        sim.nodes.position[a] += g.axis * depth;
+    }
+    // The setup: the tip is main-piece material touching the projectile.
+    let plate = sim.bodies[g.plate].points.clone();
+    let f = fragments(&sim.points, plate.clone());
+    let touching = plate.clone().filter(|&p| f.piece[p - plate.start] == Some(f.main)).any(|p| {
+        sim.bodies[g.projectile]
+            .points
+            .clone()
+            .any(|q| (sim.points.position[p] - sim.points.position[q]).norm() <= g.contact_distance)
+    });
+    assert!(touching, "the cone's tip must touch the projectile and belong to the plate's main piece");
+    sim.time += otm_var::ballistics::CHECK_INTERVAL;
+    monitor.observe(&sim);
+    assert!(matches!(monitor.verdict, Verdict::Exiting(_)), "verdict {:?}", monitor.verdict);
 }
 
 fn otm() -> std::process::Command {
