@@ -280,6 +280,20 @@ pub fn convergence(args: &ConvergenceArgs) -> Result<()> {
     println!(
         "fit v_r - v_inf = C N^alpha: v_inf = {v_inf:.2} m/s, C = {c:.4e}, alpha = {alpha:.3} (rms {rms:.2e} m/s)"
     );
+    // A power law needs monotone data; at a bound of the search the fit means nothing.
+    let mut by_nodes = data.clone();
+    by_nodes.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let steps: Vec<f64> = by_nodes.windows(2).map(|w| w[1].1 - w[0].1).collect();
+    let monotone = steps.iter().all(|d| *d <= 0.0) || steps.iter().all(|d| *d >= 0.0);
+    if !monotone || alpha <= -3.999 || alpha >= -0.0501 {
+        let (last, before) = (by_nodes[by_nodes.len() - 1], by_nodes[by_nodes.len() - 2]);
+        println!(
+            "note: the residual velocities are {}; alpha = {alpha:.3} is at a bound of its search range [-4, -0.05], so the power law does not describe them: the two finest levels differ by {:.2} m/s ({:.2}%)",
+            if monotone { "monotone in N" } else { "not monotone in N" },
+            last.1 - before.1,
+            100.0 * (last.1 - before.1) / last.1
+        );
+    }
     let csv = out.join("convergence.csv");
     crate::io::write_atomic(&csv, rows.as_bytes()).with_context(|| format!("{}: cannot write", csv.display()))?;
     println!("wrote {}", csv.display());
