@@ -105,8 +105,8 @@ fn a_free_projectile_gives_its_velocity() {
 /// The plate pulled into a cone 30 mm deep about the axis (links stretched 1.8x, so it stays
 /// one piece) with the projectile resting on its tip, 26 mm past the rear face: the plate
 /// material near the projectile is a strand of the main piece far behind the plate, which
-/// does not hold it; the projectile has left the plate (a seized strand had kept a Gc x 0.5
-/// run "in contact" at 370 m/s to its end).
+/// does not hold it, nor does a projectile node without mass left on the plate; the
+/// projectile has left the plate.
 #[test]
 fn a_strand_of_plate_far_behind_it_does_not_hold_the_projectile() {
     let mut sim = Simulation::new(&ballistic_case("quarter-1.27mm.toml", "coarse", &[])).unwrap();
@@ -141,6 +141,13 @@ fn a_strand_of_plate_far_behind_it_does_not_hold_the_projectile() {
             .any(|q| (sim.points.position[p] - sim.points.position[q]).norm() <= g.contact_distance)
     });
     assert!(touching, "the cone's tip must touch the projectile and belong to the plate's main piece");
+    // A projectile node that lost its material points stays behind at the plate: no mass, no
+    // contact.
+    let stray = sim.bodies[g.projectile].nodes.start;
+    let on_plate =
+        plate.clone().find(|&p| f.piece[p - plate.start] == Some(f.main) && radial(&sim, &g, p) > 15e-3).unwrap();
+    sim.nodes.position[stray] = sim.points.position[on_plate];
+    sim.nodes.mass[stray] = 0.0;
     sim.time += otm_var::ballistics::CHECK_INTERVAL;
     monitor.observe(&sim);
     assert!(matches!(monitor.verdict, Verdict::Exiting(_)), "verdict {:?}", monitor.verdict);
