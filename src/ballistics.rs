@@ -390,7 +390,8 @@ impl BallisticMonitor {
     /// is within the contact distance of the plate's main piece, counting only the main piece's
     /// points within one projectile diameter behind the rear face: debris seized onto the
     /// projectile and still linked to the plate by a strand of stretched points does not hold
-    /// it, nor does a projectile node without mass left at the plate **(ours)**.
+    /// it, nor does a projectile node that no projectile point uses, left at the plate
+    /// **(ours)**.
     fn has_left_plate(&self, sim: &Simulation) -> bool {
         let g = &self.geometry;
         let points = &sim.points;
@@ -414,9 +415,16 @@ impl BallisticMonitor {
         let mut found = Vec::new();
         let body = &sim.bodies[g.projectile];
         let projectile_points = body.points.clone().map(|p| points.position[p]);
-        // A node no projectile point uses any more (no mass) is not projectile material: one left
-        // at the plate had held a Gc x 0.5 run "in contact" 50 mm past it.
-        let projectile_nodes = body.nodes.clone().filter(|&a| sim.nodes.mass[a] > 0.0).map(|a| sim.nodes.position[a]);
+        // A projectile node that no projectile point uses any more is not projectile material,
+        // even if plate points near it give it mass through contact: one left at the plate had
+        // held a Gc x 0.5 run "in contact" 50 mm past it.
+        let mut used = vec![false; sim.nodes.len()];
+        for p in body.points.clone() {
+            for &a in sim.shape.neighbourhoods.nodes_of(p) {
+                used[a as usize] = true;
+            }
+        }
+        let projectile_nodes = body.nodes.clone().filter(|&a| used[a]).map(|a| sim.nodes.position[a]);
         projectile_points.chain(projectile_nodes).all(|x| {
             found.clear();
             index.within(&x, g.contact_distance, &mut found);

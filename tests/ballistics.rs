@@ -141,13 +141,21 @@ fn a_strand_of_plate_far_behind_it_does_not_hold_the_projectile() {
             .any(|q| (sim.points.position[p] - sim.points.position[q]).norm() <= g.contact_distance)
     });
     assert!(touching, "the cone's tip must touch the projectile and belong to the plate's main piece");
-    // A projectile node that lost its material points stays behind at the plate: no mass, no
-    // contact.
-    let stray = sim.bodies[g.projectile].nodes.start;
+    // A projectile node that no projectile point uses stays behind on the plate (plate points
+    // may still give it mass through contact): no contact.
+    let (stray, other) = (sim.bodies[g.projectile].nodes.start, sim.bodies[g.projectile].nodes.end - 1);
     let on_plate =
         plate.clone().find(|&p| f.piece[p - plate.start] == Some(f.main) && radial(&sim, &g, p) > 15e-3).unwrap();
+    // Make it unused: the neighbourhoods of the projectile's points drop it.
+    for p in sim.bodies[g.projectile].points.clone() {
+        let pairs = sim.shape.neighbourhoods.pairs(p);
+        for k in pairs {
+            if sim.shape.neighbourhoods.pair_node[k] == stray as u32 {
+                sim.shape.neighbourhoods.pair_node[k] = other as u32;
+            }
+        }
+    }
     sim.nodes.position[stray] = sim.points.position[on_plate];
-    sim.nodes.mass[stray] = 0.0;
     sim.time += otm_var::ballistics::CHECK_INTERVAL;
     monitor.observe(&sim);
     assert!(matches!(monitor.verdict, Verdict::Exiting(_)), "verdict {:?}", monitor.verdict);
