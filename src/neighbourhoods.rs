@@ -53,9 +53,8 @@ pub trait NodeIndex: Sync {
 /// Results come in a fixed order, a function of the positions alone: by the cell of a coarser
 /// *ordering grid* (at most about four cells per node, linear index `i + n_i (j + n_j k)`),
 /// then by node index. That is the order in which a dense grid of those coarse cells scanned
-/// them; finer search cells with the same order made the graded plates' search about
-/// seven times cheaper (a coarse cell there held 30 fine-region nodes) without changing a
-/// single bit of any result **(ours)**.
+/// them; finer search cells with the same order halved the graded plates' search stage
+/// without changing a single bit of any result **(ours)**.
 pub struct CellList {
     origin: Vector3<f64>,
     inv_cell: f64,
@@ -164,15 +163,14 @@ impl CellList {
 }
 
 impl CellList {
-    /// Visit the nodes of the cells overlapping the box `x -+ half_extent`, keeping those
-    /// with `keep(node, offset)` as `item(node, offset)`, and put the ones added to `out` in
-    /// the fixed order.
+    /// Visit the nodes of the cells overlapping the box `x -+ half_extent`, appending
+    /// `visit(node, offset)` where it is `Some`, and put the items added to `out` (whose node
+    /// `node_of` gives) in the fixed order.
     fn scan<T>(
         &self,
         x: &Vector3<f64>,
         half_extent: &Vector3<f64>,
-        keep: impl Fn(u32, &Vector3<f64>) -> bool,
-        item: impl Fn(u32, &Vector3<f64>) -> T,
+        visit: impl Fn(u32, &Vector3<f64>) -> Option<T>,
         node_of: impl Fn(&T) -> u32,
         out: &mut Vec<T>,
     ) {
@@ -206,12 +204,7 @@ impl CellList {
                         &row_nodes[first..end]
                     }
                 };
-                for (_, p, id) in nodes {
-                    let offset = p - x;
-                    if keep(*id, &offset) {
-                        out.push(item(*id, &offset));
-                    }
-                }
+                out.extend(nodes.iter().filter_map(|(_, p, id)| visit(*id, &(p - x))));
             }
         }
         if !self.scan_is_ordered {
@@ -223,8 +216,8 @@ impl CellList {
 impl NodeIndex for CellList {
     fn within(&self, x: &Vector3<f64>, radius: f64, out: &mut Vec<(u32, f64)>) {
         let r2 = radius * radius;
-        let distance = |_: u32, d: &Vector3<f64>| d.norm_squared();
-        self.scan(x, &Vector3::repeat(radius), |a, d| distance(a, d) <= r2, |a, d| (a, distance(a, d)), |e| e.0, out);
+        let visit = |a, d: &Vector3<f64>| Some((a, d.norm_squared())).filter(|(_, d2)| *d2 <= r2);
+        self.scan(x, &Vector3::repeat(radius), visit, |e| e.0, out);
     }
 
     fn in_box(
@@ -234,7 +227,7 @@ impl NodeIndex for CellList {
         keep: impl Fn(u32, &Vector3<f64>) -> bool,
         out: &mut Vec<u32>,
     ) {
-        self.scan(x, half_extent, keep, |a, _| a, |a| *a, out);
+        self.scan(x, half_extent, |a, d| keep(a, d).then_some(a), |a| *a, out);
     }
 }
 
