@@ -149,3 +149,22 @@ fn sparse_cell_list_equals_brute_force() {
     }
     assert!(expected.iter().skip(2000).all(|n| n.len() >= 4), "the far cluster's points must have neighbours");
 }
+
+/// Adding another neighbourhood's nodes to some points keeps every other point's pairs, the
+/// order of the nodes already there, adds each new node once, and gives scatter chunks that
+/// cover the nodes touched.
+#[test]
+fn nodes_of_a_previous_neighbourhood_join_the_chosen_points_once() {
+    let current =
+        Neighbourhoods { point_offsets: vec![0, 2, 3, 5], pair_node: vec![4, 1, 2, 0, 3], chunks: Vec::new() };
+    let previous =
+        Neighbourhoods { point_offsets: vec![0, 1, 3, 6], pair_node: vec![9, 2, 7, 3, 8, 0], chunks: Vec::new() };
+    let joined = current.with_nodes_of(&previous, &[0, 2]);
+    assert_eq!(joined.nodes_of(0), &[4, 1, 9]);
+    assert_eq!(joined.nodes_of(1), &[2]);
+    assert_eq!(joined.nodes_of(2), &[0, 3, 8]);
+    assert_eq!(joined.point_offsets, vec![0, 3, 4, 7]);
+    assert_eq!(joined.chunks.len(), 1);
+    assert_eq!(joined.chunks[0].points, 0..3);
+    assert_eq!(joined.chunks[0].nodes, 0..10);
+}

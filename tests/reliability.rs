@@ -225,25 +225,83 @@ fn a_point_leaving_every_neighbourhood_is_located() {
     );
 }
 
-/// Under --keep-going, a step 80x the stable one leaves points outside the hull of their
-/// nodes: max-ent has no solution.
+/// Max-ent at reconnection, for one material point (spacing 1) beside a cluster of nodes
+/// `x in {-1, 0, 1}^3`, at `x = 1.4`: outside the hull of every node its support (grown twice)
+/// reaches. `previous` are its nodes of the last reconnection.
+fn reconnect_beside_a_cluster(
+    previous: &[[f64; 3]],
+) -> Result<otm_var::action::interpolation::ShapeFunctions, otm_var::action::interpolation::ShapeFunctionFailure> {
+    use nalgebra::Vector3;
+    use otm_var::action::interpolation::{Connectivity, ShapeFunctions};
+    use otm_var::kinematics::neighbourhoods::{Neighbourhoods, SearchBackend};
+    use otm_var::kinematics::shape_functions::LmeSettings;
+    let mut nodes: Vec<Vector3<f64>> = Vec::new();
+    for i in -1..=1 {
+        for j in -1..=1 {
+            for k in -1..=1 {
+                nodes.push(Vector3::new(i as f64, j as f64, k as f64));
+            }
+        }
+    }
+    let first_previous = nodes.len() as u32;
+    nodes.extend(previous.iter().map(|x| Vector3::from(*x)));
+    let earlier = Neighbourhoods {
+        point_offsets: vec![0, (nodes.len() as u32 - first_previous)],
+        pair_node: (first_previous..nodes.len() as u32).collect(),
+        chunks: Vec::new(),
+    };
+    let node_body = vec![0; nodes.len()];
+    let connectivity = Connectivity {
+        node_position: &nodes,
+        node_body: &node_body,
+        point_position: &[Vector3::new(1.4, 0.1, -0.2)],
+        point_body: &[0],
+        point_spacing: &[Vector3::repeat(1.0)],
+        contact_radius: 0.0,
+        contact_reach: None,
+        lme_tolerance: 1e-6,
+        backend: SearchBackend::CellList,
+        keep_going: false,
+        point_failed: &[false],
+        previous: Some(&earlier),
+    };
+    ShapeFunctions::reconnect(
+        &connectivity,
+        &LmeSettings { gamma: 1.8, ..LmeSettings::default() },
+        &mut [Vector3::zeros()],
+    )
+}
+
+/// A point outside the hull of every node it can reach, its previous nodes included, is a
+/// located failure naming the point and the cause (the CLI turns it into the one-line message
+/// of the other numerical failures).
 #[test]
 fn max_ent_non_convergence_is_located() {
-    provoke(
-        "lme",
-        &[
-            "--keep-going",
-            "--set",
-            "run.end_time=4e-6",
-            "--set",
-            "solver.time_step=\"fixed\"",
-            "--set",
-            "solver.dt=2e-6",
-            "--set",
-            "bodies.left.velocity=[3000.0,0.0,0.0]",
-        ],
-        "max-ent Newton did not converge",
-    );
+    let failure = reconnect_beside_a_cluster(&[[-1.0, 0.0, 0.0]]).expect_err("no node encloses the point");
+    assert_eq!(failure.point, 0);
+    assert!(failure.error.to_string().contains("max-ent Newton did not converge"), "{}", failure.error);
+}
+
+/// Nodes that moved apart leave a point outside the hull of the nodes within its support
+/// (grown twice: 6.2 spacings), but its nodes of the last reconnection still enclose it: they
+/// join its neighbourhood, and its functions reproduce its position (linear consistency).
+#[test]
+fn the_previous_nodes_of_a_stranded_point_enclose_it() {
+    let far = [[9.0, -1.0, -1.0], [9.0, 1.0, -1.0], [9.0, 0.0, 1.0], [9.0, 0.0, 0.0]];
+    let shape = reconnect_beside_a_cluster(&far).expect("the previous nodes enclose the point");
+    let h = &shape.neighbourhoods;
+    assert_eq!(h.nodes_of(0).len(), 27 + far.len(), "the cluster and the previous nodes");
+    let mut cluster: Vec<nalgebra::Vector3<f64>> = Vec::new();
+    for i in -1..=1 {
+        for j in -1..=1 {
+            for k in -1..=1 {
+                cluster.push(nalgebra::Vector3::new(i as f64, j as f64, k as f64));
+            }
+        }
+    }
+    cluster.extend(far.iter().map(|x| nalgebra::Vector3::from(*x)));
+    let position: nalgebra::Vector3<f64> = h.pairs(0).map(|k| cluster[h.pair_node[k] as usize] * shape.value[k]).sum();
+    assert!((position - nalgebra::Vector3::new(1.4, 0.1, -0.2)).norm() < 1e-5, "reproduces {position:?}");
 }
 
 #[test]

@@ -81,9 +81,13 @@ pub struct Connectivity<'a> {
     pub keep_going: bool,
     /// Failed material points: they carry no stress, so where they have no max-ent functions
     /// (a failed point among fragments, outside the hull of its few nodes) they simply follow
-    /// their nearest node, with zero gradients **(ours)**. Under `keep_going` they take the
-    /// located, counted orphan path instead (see `reconnect`).
+    /// their nearest node, with zero gradients **(ours)**, with or without `keep_going` (which
+    /// used to send them through the support enlargements instead: a `--keep-going` run then
+    /// differed from the plain run where no point was kept going).
     pub point_failed: &'a [bool],
+    /// The neighbourhoods of the last reconnection, when there was one: a point is a convex
+    /// combination of those nodes (`x_p = sum_a N_a x_a`, `N_a > 0`), so they enclose it.
+    pub previous: Option<&'a Neighbourhoods>,
 }
 
 /// Own-body nodes only: values, gradients, report and the local pair indices they belong to;
@@ -168,13 +172,26 @@ impl ShapeFunctions {
                 contact_axes: contact_axes.as_deref(),
             };
             let search_start = std::time::Instant::now();
-            let neighbourhoods = Neighbourhoods::build(&query, c.backend);
+            let mut neighbourhoods = Neighbourhoods::build(&query, c.backend);
             search_seconds += search_start.elapsed().as_secs_f64();
             let lme_start = std::time::Instant::now();
-            let (mut value, mut gradient, newton_iterations, contact_fallbacks, failures) =
+            let (mut value, mut gradient, mut newton_iterations, mut contact_fallbacks, mut failures) =
                 Self::evaluate_all(c, settings, &neighbourhoods, multiplier);
-            lme_seconds += lme_start.elapsed().as_secs_f64();
             let last = attempt == MAX_SUPPORT_ENLARGEMENTS;
+            if last && !failures.is_empty() {
+                // Nodes that moved apart (a stretched fragment, a crack's lip) can leave a point
+                // outside the hull of every node within its grown support; its previous nodes
+                // still enclose it, so they join its neighbourhood **(ours)**.
+                if let Some(previous) =
+                    c.previous.filter(|n| n.point_offsets.len() == neighbourhoods.point_offsets.len())
+                {
+                    let points: Vec<usize> = failures.iter().map(|f| f.point).collect();
+                    neighbourhoods = neighbourhoods.with_nodes_of(previous, &points);
+                    (value, gradient, newton_iterations, contact_fallbacks, failures) =
+                        Self::evaluate_all(c, settings, &neighbourhoods, multiplier);
+                }
+            }
+            lme_seconds += lme_start.elapsed().as_secs_f64();
             let mut orphans = Vec::new();
             if last && c.keep_going && failures.iter().all(|f| !neighbourhoods.nodes_of(f.point).is_empty()) {
                 for f in &failures {
@@ -201,7 +218,10 @@ impl ShapeFunctions {
                 });
             }
             if last {
-                return Err(failures.into_iter().next().expect("non-empty"));
+                // Under keep_going the run stops only for a point with no node at all: name it.
+                let stopping =
+                    failures.iter().position(|f| c.keep_going && neighbourhoods.nodes_of(f.point).is_empty());
+                return Err(failures.swap_remove(stopping.unwrap_or(0)));
             }
             enlarged += failures.len();
             for f in &failures {
@@ -261,7 +281,7 @@ impl ShapeFunctions {
                     });
                     match first {
                         Ok(report) => iterations += report.iterations,
-                        Err(_) if c.point_failed[p] && !c.keep_going && !nodes.is_empty() => {
+                        Err(_) if c.point_failed[p] && !nodes.is_empty() => {
                             let nearest = nearest_node(c, neighbourhoods, p).expect("a neighbourhood has a node");
                             values[range.clone()].fill(0.0);
                             gradients[range.clone()].fill(Vector3::zeros());
@@ -341,6 +361,7 @@ mod tests {
             backend: SearchBackend::CellList,
             keep_going: true,
             point_failed: &[false],
+            previous: None,
         };
         let neighbourhoods = Neighbourhoods { point_offsets: vec![0, 2], pair_node: vec![0, 1], chunks: Vec::new() };
         let mut multiplier = Vector3::zeros();

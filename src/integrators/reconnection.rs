@@ -75,6 +75,7 @@ impl Simulation {
             backend: self.settings.backend,
             keep_going: self.settings.keep_going,
             point_failed: &self.points.failed,
+            previous: Some(&self.shape.neighbourhoods),
         };
         let mut multiplier = std::mem::take(&mut self.points.multiplier);
         let result = ShapeFunctions::reconnect(&connectivity, &self.settings.lme, &mut multiplier);

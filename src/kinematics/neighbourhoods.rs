@@ -392,6 +392,12 @@ impl Neighbourhoods {
             }
             pair_node.extend(nodes);
         }
+        Self::from_pairs(point_offsets, pair_node)
+    }
+
+    /// The neighbourhoods of given pairs (CSR), with their scatter chunks.
+    fn from_pairs(point_offsets: Vec<u32>, pair_node: Vec<u32>) -> Self {
+        let n_points = point_offsets.len() - 1;
         let chunks = (0..n_points.div_ceil(SCATTER_CHUNK))
             .map(|c| {
                 let points = c * SCATTER_CHUNK..((c + 1) * SCATTER_CHUNK).min(n_points);
@@ -402,6 +408,31 @@ impl Neighbourhoods {
             })
             .collect();
         Self { point_offsets, pair_node, chunks }
+    }
+
+    /// These neighbourhoods with the nodes of `other` added to those of `points` (increasing),
+    /// each node once: the order of the nodes already there is kept, the added ones follow in
+    /// `other`'s order.
+    pub fn with_nodes_of(&self, other: &Neighbourhoods, points: &[usize]) -> Self {
+        let n_points = self.point_offsets.len() - 1;
+        let mut point_offsets = Vec::with_capacity(n_points + 1);
+        let mut pair_node = Vec::with_capacity(self.pair_node.len());
+        point_offsets.push(0u32);
+        let mut next = points.iter().peekable();
+        for p in 0..n_points {
+            pair_node.extend_from_slice(self.nodes_of(p));
+            if next.peek() == Some(&&p) {
+                next.next();
+                let start = self.point_offsets[p] as usize;
+                for &a in other.nodes_of(p) {
+                    if !pair_node[start..].contains(&a) {
+                        pair_node.push(a);
+                    }
+                }
+            }
+            point_offsets.push(pair_node.len() as u32);
+        }
+        Self::from_pairs(point_offsets, pair_node)
     }
 
     /// Pair indices of material point `p`.
