@@ -172,8 +172,8 @@ fn scratch(name: &str) -> std::path::PathBuf {
 }
 
 /// Run a ballistic case at the coarse level with `--keep-going` (as the campaign does) and
-/// return its `[ballistics]` table; at most `MAX_KEPT_GOING` points may be eroded that way.
-fn ballistic_run(case: &str, speed: f64, name: &str) -> toml::Table {
+/// return its `[ballistics]` table; at most `max_kept_going` points may be eroded that way.
+fn ballistic_run(case: &str, speed: f64, name: &str, max_kept_going: i64) -> toml::Table {
     let out = scratch(name);
     let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ballistics").join(case);
     let r = otm()
@@ -195,31 +195,32 @@ fn ballistic_run(case: &str, speed: f64, name: &str) -> toml::Table {
     let summary: toml::Table = std::fs::read_to_string(out.join("summary.toml")).unwrap().parse().unwrap();
     std::fs::remove_dir_all(&out).unwrap();
     let kept_going = summary["kept_going_failures"].as_integer().unwrap();
-    assert!(kept_going <= MAX_KEPT_GOING, "{name}: {kept_going} points failed by --keep-going");
+    assert!(kept_going <= max_kept_going, "{name}: {kept_going} points failed by --keep-going");
     summary["ballistics"].as_table().unwrap().clone()
 }
 
-/// Points a coarse ballistic run may lose to `--keep-going` (a plate point left outside the
-/// hull of its nodes in the fragmenting plate: the quarter model at 400 m/s loses one at
-/// 26 us).
+/// Points the whole plate at 400 m/s may lose to `--keep-going` (plate points left outside the
+/// hull of their nodes in the fragmenting plate even with their previous nodes added: two from
+/// 25.8 us). The quarter model loses none (three, from 25.5 us, before a point's previous
+/// nodes joined a neighbourhood that no longer enclosed it). Issue #16 wants none anywhere.
 const MAX_KEPT_GOING: i64 = 2;
 
 /// The coarse quarter model of the 1.27 mm plate: the sphere perforates at 400 m/s (leaving
 /// with a positive residual velocity below its impact speed) and is stopped at 60 m/s; the
 /// whole plate at 400 m/s leaves it within 3% of the quarter's residual velocity (measured
-/// 360.6 against 360.7 m/s, 0.03%).
+/// 348.4 against 349.8 m/s, 0.4%).
 #[test]
 fn coarse_models_perforate_at_400_alike_and_stop_at_60() {
-    let fast = ballistic_run("quarter-1.27mm.toml", 400.0, "v400");
+    let fast = ballistic_run("quarter-1.27mm.toml", 400.0, "v400", 0);
     assert_eq!(fast["perforated"].as_bool(), Some(true), "{fast:?}");
     let v_r = fast["residual_velocity"].as_float().unwrap();
     assert!(v_r > 0.0 && v_r < 400.0, "residual velocity {v_r}");
     assert!(fast["perforation_area"].as_float().unwrap() > 0.0);
-    let slow = ballistic_run("quarter-1.27mm.toml", 60.0, "v60");
+    let slow = ballistic_run("quarter-1.27mm.toml", 60.0, "v60", 0);
     assert_eq!(slow["perforated"].as_bool(), Some(false), "{slow:?}");
     assert_eq!(slow["residual_velocity"].as_float(), Some(0.0));
     assert_eq!(slow["outcome"].as_str(), Some("stopped"));
-    let whole = ballistic_run("full-1.27mm.toml", 400.0, "full-v400");
+    let whole = ballistic_run("full-1.27mm.toml", 400.0, "full-v400", MAX_KEPT_GOING);
     let v_whole = whole["residual_velocity"].as_float().unwrap();
     let difference = (v_whole - v_r).abs() / v_r;
     println!("residual velocity at 400 m/s: quarter {v_r:.2} m/s, full {v_whole:.2} m/s ({:.2}%)", 100.0 * difference);

@@ -384,8 +384,16 @@ impl J2Thermoviscoplastic {
         let tau_principal = dev_e * (2.0 * shear) + Vector3::repeat(volumetric_kirchhoff);
         let kirchhoff = from_principal(&tau_principal, &directions);
         let f_inv_t = f.try_inverse().ok_or(MaterialError::Inadmissible { determinant: j })?.transpose();
-        // F^p_{k+1} = exp(sqrt(3/2) d N) F^p_k, with N in the trial principal frame (coaxial).
-        let fp_increment = from_principal(&plastic_log.map(f64::exp), &directions);
+        // The return is in the spatial frame of b^e = V^e V^e (N coaxial with V^e_tr), and the
+        // elastic rotation R^e = (V^e_tr)^-1 F^e_tr is kept: F^e_{k+1} = exp(-sqrt(3/2) d N)
+        // V^e_tr R^e, hence F^p_{k+1} = R^eT exp(sqrt(3/2) d N) R^e F^p_k, written without the
+        // polar decomposition as F^eT_tr (V^e_tr)^-2 exp(sqrt(3/2) d N) F^e_tr. Applying the
+        // spatial increment to F^p directly (no R^e) is wrong once the material has rotated:
+        // the next step's trial strain then carries a spurious elastic strain whose energy was
+        // never stored, and the return dissipates it (energy out of nothing in shear bands).
+        let fe_trial = f * fp_inv;
+        let rotated_increment = Vector3::from_fn(|i, _| plastic_log[i].exp() / stretches_squared[i]);
+        let fp_increment = fe_trial.transpose() * from_principal(&rotated_increment, &directions) * fe_trial;
         // The potential's dissipation term enters W_k (Newton's functional, the discrete
         // energy); the plastic work is what is dissipated and heats.
         let potential = self.dissipation_with(&law, state.plastic_strain, increment);

@@ -110,13 +110,20 @@ fn adiabatic_heating_and_melting() {
     let m = model(p);
     let path = drive(&m, LoadPath::SimpleShear, InternalState::virgin(298.0), 1e4, 3.0, 3000, true).unwrap();
     let last = path.last().unwrap();
-    // Below melting T = T0 + beta W_p / (rho c); the heat beyond Tm melts the metal instead
-    // (this path's work would heat it to 923 K): the temperature stops at Tm.
+    // T = T0 + beta W_p / (rho c); the strength vanishes at Tm, so a path heats towards it but
+    // not past it.
     let heated = 298.0 + p.taylor_quinney * last.dissipated_energy / (p.density * p.specific_heat);
-    assert!(heated > p.melting_temperature, "the path must carry past melting: {heated} K");
-    let expected = heated.min(p.melting_temperature);
-    assert!(((last.temperature - expected) / (expected - 298.0)).abs() < 1e-6, "T {} vs {expected}", last.temperature);
-    assert!(last.temperature > 350.0, "shear heats the metal");
+    assert!(((last.temperature - heated) / (heated - 298.0)).abs() < 1e-6, "T {} vs {heated}", last.temperature);
+    assert!(last.temperature > 350.0 && last.temperature < p.melting_temperature, "T {}", last.temperature);
+    // One fast step just below Tm carries more heat than the remaining 3 K: the heat beyond
+    // Tm melts the metal instead (latent heat), the temperature stops at Tm.
+    let near = InternalState { temperature: 850.0, ..plastic_state(&m) };
+    let mut f = near.plastic_deformation;
+    f[(0, 1)] += 0.5;
+    let u = m.update(&f, &near, 1e-7).unwrap();
+    let heat = p.taylor_quinney * u.dissipated_energy / (p.density * p.specific_heat);
+    assert!(850.0 + heat > p.melting_temperature, "the step must carry past melting: {} K", 850.0 + heat);
+    assert_eq!(u.state.temperature, p.melting_temperature);
     // At and above the melting temperature: no shear strength, no shear modulus, no NaN.
     for t in [853.0, 900.0] {
         assert_eq!(m.hardening_stress(0.1, t), 0.0);
@@ -371,4 +378,83 @@ fn the_dissipated_energy_is_the_plastic_work() {
             }
         }
     }
+}
+
+/// Work of the stress over a path of deformation gradients `f` (trapezoidal in `P : dF`) and
+/// what the updates book for it: the stored energy's change plus the plastic work.
+fn work_and_booked(m: &J2Thermoviscoplastic, f: &[Matrix3<f64>], step: f64) -> (f64, f64) {
+    let mut state = InternalState::virgin(298.0);
+    let (mut work, mut booked) = (0.0, 0.0);
+    let (mut p_prev, mut f_prev, mut stored_prev) = (Matrix3::zeros(), Matrix3::identity(), 0.0);
+    for fk in f {
+        let u = m.update(fk, &state, step).unwrap();
+        work += 0.5 * (p_prev + u.first_piola).dot(&(fk - f_prev));
+        booked += u.stored_energy - stored_prev + u.dissipated_energy;
+        (p_prev, f_prev, stored_prev, state) = (u.first_piola, *fk, u.stored_energy, u.state);
+    }
+    (work, booked)
+}
+
+/// In simple shear to gamma = 2 the material rotates by tens of degrees: the work of the stress
+/// must be the stored energy plus the plastic work (to the trapezoidal rule's error, 0.5% at
+/// 4000 steps). An update that applied the plastic increment to `F^p` in the spatial frame,
+/// without the elastic rotation, created energy here: its next trial strain carried an
+/// elastic strain nobody had stored (aluminium booked 1.57e9 J/m^3 against a work of
+/// 2.27e8 J/m^3, and the turn below left a plastic strain of 2.89 instead of 0.046).
+#[test]
+fn large_shear_books_the_work_of_the_stress() {
+    for p in [aluminium(), steel()] {
+        let m = model(p);
+        let (n, gamma, rate) = (4000, 2.0, 1e3);
+        let step = gamma / rate / n as f64;
+        let path: Vec<Matrix3<f64>> = (1..=n)
+            .map(|k| {
+                let mut f = Matrix3::identity();
+                f[(0, 1)] = gamma * k as f64 / n as f64;
+                f
+            })
+            .collect();
+        let (work, booked) = work_and_booked(&m, &path, step);
+        assert!(work > 0.0);
+        assert!((booked - work).abs() <= 5e-3 * work, "booked {booked:e} J/m^3 against the work {work:e} J/m^3");
+    }
+}
+
+/// Stretch, then turn the stretched material rigidly by 90 degrees and stretch it on: the
+/// history seen in the material's own frame is the same as without the turn, so the plastic
+/// strain, temperature and stored energy must be those of the unturned path, and the stress
+/// the turned one (1e-9).
+#[test]
+fn a_rigid_turn_mid_path_changes_nothing_in_the_material_frame() {
+    let m = model(aluminium());
+    let (n, step) = (400, 1e-7);
+    let stretch = |k: usize| Matrix3::from_diagonal(&Vector3::new(1.0 + 1e-4 * k as f64, 1.0, 1.0));
+    let turn = |angle: f64| Rotation3::from_axis_angle(&Vector3::z_axis(), angle).into_inner();
+    let (mut plain, mut turned) = (InternalState::virgin(298.0), InternalState::virgin(298.0));
+    let (mut last_plain, mut last_turned) = (None, None);
+    for k in 1..=2 * n {
+        let (s, angle) = if k <= n { (stretch(k), 0.0) } else { (stretch(k), std::f64::consts::FRAC_PI_2) };
+        // The turn itself takes 40 steps at the stretch of step n.
+        let rotation = if k > n && k <= n + 40 { turn(angle * (k - n) as f64 / 40.0) } else { turn(angle) };
+        let hold = if k > n && k <= n + 40 { stretch(n) } else { s };
+        let u = m.update(&hold, &plain, step).unwrap();
+        let v = m.update(&(rotation * hold), &turned, step).unwrap();
+        (plain, turned) = (u.state, v.state);
+        (last_plain, last_turned) = (Some((u, hold)), Some((v, rotation)));
+    }
+    let ((u, _), (v, rotation)) = (last_plain.unwrap(), last_turned.unwrap());
+    assert!(u.state.plastic_strain > 0.02, "the path must be plastic: {}", u.state.plastic_strain);
+    for (a, b) in [
+        (u.state.plastic_strain, v.state.plastic_strain),
+        (u.state.temperature, v.state.temperature),
+        (u.stored_energy, v.stored_energy),
+    ] {
+        assert!((a - b).abs() <= 1e-9 * a.abs(), "{a} vs {b}");
+    }
+    let rotated = rotation * u.cauchy * rotation.transpose();
+    assert!(
+        (v.cauchy - rotated).norm() <= 1e-9 * u.cauchy.norm(),
+        "{:e}",
+        (v.cauchy - rotated).norm() / u.cauchy.norm()
+    );
 }
