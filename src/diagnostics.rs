@@ -59,12 +59,46 @@ impl StageTimes {
     }
 }
 
+/// The energy the model removes from the motion outside the material points' updates, booked
+/// by name and accumulated since t = 0 (J; positive = removed, negative = added). With the
+/// plastic work and the stored energy of failed points they make the dissipated energy, so that
+/// the energy balance reports only what nobody booked (METHOD.md section 7).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EnergyAccounts {
+    /// Seizing contact: at each reconnection, the between-body part of the kinetic energy the
+    /// transfer's average removes at nodes fed by several bodies,
+    /// `sum_a [sum_b |P_ab|^2 / (2 M_ab) - |P_a|^2 / (2 m_a)]` (`M_ab`, `P_ab`: mass and momentum
+    /// body `b` gives node `a`): the perfectly inelastic impact of the bodies' velocities there.
+    pub contact: f64,
+    /// Every other change of nodal kinetic energy by the velocity transfers (reconnections):
+    /// `K_before - K_after - contact`.
+    pub transfer: f64,
+    /// Thermal coupling: the stored energy the steps' heating removed at fixed deformation,
+    /// `-sum_p V_p0 [W(F_{k+1}, T_{k+1}) - W(F_{k+1}, T_k)]` (thermal softening of the moduli;
+    /// negative where the equation of state's thermal pressure raises it). The mechanical
+    /// energy is not conserved under heating; this is the heat's share of its change.
+    pub heating: f64,
+    /// Selective mass scaling: the kinetic energy of the mass added to kick a node,
+    /// `sum_a (m'_a - m_a) (|v_{k+1}|^2 - |v_k|^2) / 2`.
+    pub mass_scaling: f64,
+    /// The rigid walls' share of the external work (their impacts' inelastic loss, <= 0).
+    pub wall_work: f64,
+}
+
 /// Energies and momenta of the whole system at one instant.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Diagnostics {
     pub kinetic_energy: f64,
     pub internal_energy: f64,
+    /// Everything the model removed from the motion and the stored energy: plastic work,
+    /// erosion, and the [`EnergyAccounts`] (without the wall work, which is external work).
     pub dissipated_energy: f64,
+    /// Of the dissipated energy: the material points' plastic (dissipated) work.
+    pub plastic_work: f64,
+    /// Of the dissipated energy: the stored energy failed points had when they failed.
+    pub erosion_energy: f64,
+    /// Of the dissipated and external energy: the booked model terms.
+    pub accounts: EnergyAccounts,
     pub external_work: f64,
     pub momentum: Vector3<f64>,
     /// About the origin.

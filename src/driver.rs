@@ -190,6 +190,33 @@ pub fn run(
     Ok(result)
 }
 
+/// The `[energy]` budget of `summary.toml` at the end of a run (J): where the initial energy
+/// and the external work went, every term by name; `unbooked` is what no term accounts for
+/// (`E - E_0`, E = kinetic + internal + dissipated - external work), the remainder that
+/// `relative_energy_error` reports at its worst instant.
+pub fn energy_budget(d: &Diagnostics, conservation: &Conservation) -> toml::Table {
+    let mut t = toml::Table::new();
+    let a = &d.accounts;
+    for (name, value) in [
+        ("initial", conservation.initial.total_energy()),
+        ("external_work", d.external_work),
+        ("wall_work", a.wall_work),
+        ("kinetic", d.kinetic_energy),
+        ("internal", d.internal_energy),
+        ("plastic_work", d.plastic_work),
+        ("erosion", d.erosion_energy),
+        ("heating", a.heating),
+        ("contact", a.contact),
+        ("transfer", a.transfer),
+        ("mass_scaling", a.mass_scaling),
+        ("unbooked", d.total_energy() - conservation.initial.total_energy()),
+        ("largest_unbooked", conservation.max_energy_error),
+    ] {
+        t.insert(name.into(), value.into());
+    }
+    t
+}
+
 /// The `summary.toml` table (CASE_FORMAT.md).
 pub fn summary(sim: &Simulation, r: &RunResult) -> toml::Table {
     let mut t = toml::Table::new();
@@ -224,6 +251,7 @@ pub fn summary(sim: &Simulation, r: &RunResult) -> toml::Table {
         bodies.insert(sim.bodies[b].name.clone(), bt.into());
     }
     t.insert("bodies".into(), bodies.into());
+    t.insert("energy".into(), energy_budget(&sim.diagnostics(), &r.conservation).into());
     let st = &sim.timings;
     let mut timings = toml::Table::new();
     for (name, seconds) in [

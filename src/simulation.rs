@@ -7,7 +7,7 @@ use crate::action::quadrature::Quadrature;
 use crate::action::scatter::deterministic_sum;
 use crate::action::tangent::TangentPattern;
 use crate::case::{LinearSolver, Mode, TimeStepRule, VelocityTransfer};
-use crate::diagnostics::{Diagnostics, StageTimes, StepReport};
+use crate::diagnostics::{Diagnostics, EnergyAccounts, StageTimes, StepReport};
 use crate::kinematics::discretisation::BodyRange;
 use crate::kinematics::neighbourhoods::SearchBackend;
 use crate::kinematics::shape_functions::LmeSettings;
@@ -85,6 +85,8 @@ pub struct Simulation {
     pub time: f64,
     /// Work of the external forces since t = 0.
     pub external_work: f64,
+    /// The energy the model removed outside the material updates since t = 0, by name.
+    pub energy_accounts: EnergyAccounts,
     pub last: StepReport,
     pub timings: StageTimes,
     /// Weight of the projection in the last velocity transfer (1 = pure projection).
@@ -126,12 +128,17 @@ impl Simulation {
     pub fn diagnostics(&self) -> Diagnostics {
         let points = &self.points;
         let (kinetic_energy, momentum, angular_momentum) = self.nodal_kinetics();
+        let plastic_work =
+            deterministic_sum(points.len(), |p| points.reference_volume[p] * points.dissipated_energy[p]);
+        let erosion_energy = deterministic_sum(points.len(), |p| points.reference_volume[p] * points.eroded_energy[p]);
+        let a = self.energy_accounts;
         Diagnostics {
             kinetic_energy,
             internal_energy: deterministic_sum(points.len(), |p| points.reference_volume[p] * points.stored_energy[p]),
-            dissipated_energy: deterministic_sum(points.len(), |p| {
-                points.reference_volume[p] * points.dissipated_energy[p]
-            }),
+            dissipated_energy: plastic_work + erosion_energy + a.heating + a.contact + a.transfer + a.mass_scaling,
+            plastic_work,
+            erosion_energy,
+            accounts: a,
             external_work: self.external_work,
             momentum,
             angular_momentum,
@@ -170,7 +177,8 @@ impl Simulation {
                 + (p.deformation.capacity()
                     + p.deformation_at_reconnection.capacity()
                     + p.cauchy_stress.capacity()
-                    + p.first_piola_stress.capacity())
+                    + p.first_piola_stress.capacity()
+                    + p.velocity_moment.capacity())
                     * m3
                 + p.internal.capacity() * size_of::<variational::InternalState>()
                 + (p.mass.capacity()
@@ -179,6 +187,7 @@ impl Simulation {
                     + p.stored_energy.capacity()
                     + p.tensile_energy.capacity()
                     + p.dissipated_energy.capacity()
+                    + p.eroded_energy.capacity()
                     + p.dissipation_potential.capacity()
                     + p.wave_speed.capacity()
                     + p.thickness.capacity())

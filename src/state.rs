@@ -56,8 +56,14 @@ pub struct MaterialPoints {
     /// Its crack-opening part (`variational::Update::tensile_energy`), per reference volume.
     pub tensile_energy: Vec<f64>,
 
+    /// APIC (`velocity_transfer = "apic"`): the velocity moment `B_p = sum_a N_a v_a (x_a -
+    /// x_p)^T` of the last node-to-point transfer; the point's affine velocity field is
+    /// `v_p + B_p D_p^{-1} (x - x_p)`. Empty for the other transfers.
+    pub velocity_moment: Vec<Matrix3<f64>>,
     /// Work dissipated since t = 0, per unit reference volume.
     pub dissipated_energy: Vec<f64>,
+    /// The stored energy the point had when it failed (eroded), per unit reference volume.
+    pub eroded_energy: Vec<f64>,
     /// The dissipation terms of the incremental potentials so far (`Update::dissipation_potential`,
     /// and the stored energy of failure), per reference volume: the discrete action's account.
     pub dissipation_potential: Vec<f64>,

@@ -250,6 +250,7 @@ fn a_sweep_resumes_without_redoing_finished_runs() {
     assert_eq!(csv.lines().count(), 3, "header and two runs: {csv}");
     assert!(out.join("residual-velocity.png").exists() && out.join("residual-velocity.svg").exists());
     assert!(runs[0].join("energy.png").exists() && runs[0].join("projectile-velocity.svg").exists());
+    assert!(runs[0].join("energy-budget.png").exists() && runs[0].join("energy-budget.svg").exists());
     let second = sweep();
     assert!(second.status.success(), "{}", String::from_utf8_lossy(&second.stderr));
     let log = String::from_utf8_lossy(&second.stderr);

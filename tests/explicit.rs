@@ -142,8 +142,14 @@ fn elastic_vibration_energy_does_not_drift() {
         worst = worst.max((d.total_energy() - e0).abs() / e0);
         min_kinetic = min_kinetic.min(d.kinetic_energy);
     }
-    eprintln!("elastic vibration: largest energy error over 20 periods {worst:e}");
+    // The transfers' losses are booked (docs/CHOICES.md, "Energy budget"); the projection's
+    // must stay small as well, or the booked balance would hide a damped vibration.
+    let transfer = sim.diagnostics().accounts.transfer;
+    eprintln!(
+        "elastic vibration over 20 periods: largest unbooked energy {worst:e}, transfer {transfer:e} J of {e0:e} J"
+    );
     assert!(worst < 0.01, "energy error {worst:e} over 20 periods");
+    assert!(transfer.abs() < 0.01 * e0, "the projection removed {transfer:e} J of {e0:e} J");
     assert!(min_kinetic < 0.5 * e0, "the bar must actually vibrate (kinetic energy down to {min_kinetic:e} of {e0:e})");
 }
 

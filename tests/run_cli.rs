@@ -240,3 +240,49 @@ fn histories_are_bit_identical_for_one_and_two_threads() {
     assert!(histories[0].0 == histories[1].0, "history.csv differs between 1 and 2 threads");
     assert!(histories[0].1 == histories[1].1, "the last frame differs between 1 and 2 threads");
 }
+
+/// The `[energy]` budget of summary.toml closes: the initial energy and the external work equal
+/// the final kinetic and stored energy, every booked term and the unbooked remainder (to
+/// round-off); the budget's columns end history.csv with the same final values; and `otm-var
+/// plot` draws the stacked budget (docs/CHOICES.md, "Energy budget").
+#[test]
+fn the_energy_budget_closes_and_is_plotted() {
+    let out = scratch("budget");
+    let status = otm()
+        .arg("run")
+        .arg(case("colliding-blocks.toml"))
+        .arg("--out")
+        .arg(&out)
+        .args(["--quiet", "--set", "run.end_time=2e-6"])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let summary: toml::Table = std::fs::read_to_string(out.join("summary.toml")).unwrap().parse().unwrap();
+    let energy = summary["energy"].as_table().expect("an [energy] table");
+    let term = |name: &str| energy[name].as_float().unwrap_or_else(|| panic!("[energy] lacks {name}"));
+    let booked = ["kinetic", "internal", "plastic_work", "erosion", "heating", "contact", "transfer", "mass_scaling"];
+    let end: f64 = booked.iter().map(|n| term(n)).sum();
+    let supplied = term("initial") + term("external_work") + term("unbooked");
+    assert!((end - supplied).abs() <= 1e-12 * term("initial"), "the budget does not close: {end} vs {supplied}");
+    assert!(term("contact") > 0.0, "the blocks seize: contact loss {}", term("contact"));
+    assert!(term("unbooked").abs() <= term("largest_unbooked"));
+    let history = std::fs::read_to_string(out.join("history.csv")).unwrap();
+    let header: Vec<&str> = history.lines().next().unwrap().split(',').collect();
+    let last: Vec<f64> = history.lines().last().unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+    for (column, name) in [
+        ("plastic_work", "plastic_work"),
+        ("erosion_energy", "erosion"),
+        ("heating_energy", "heating"),
+        ("contact_energy", "contact"),
+        ("transfer_energy", "transfer"),
+        ("mass_scaling_energy", "mass_scaling"),
+        ("wall_work", "wall_work"),
+    ] {
+        let i = header.iter().position(|h| *h == column).unwrap_or_else(|| panic!("history.csv lacks {column}"));
+        assert_eq!(last[i], term(name), "{column}");
+    }
+    let plot = otm().arg("plot").arg(&out).output().unwrap();
+    assert!(plot.status.success(), "{}", String::from_utf8_lossy(&plot.stderr));
+    assert!(out.join("energy-budget.png").exists() && out.join("energy-budget.svg").exists());
+    std::fs::remove_dir_all(&out).unwrap();
+}

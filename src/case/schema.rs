@@ -126,6 +126,13 @@ pub enum VelocityTransfer {
     /// nodal basis (conjugate gradients): exact for rigid motions and linear fields.
     #[default]
     Projection,
+    /// The affine particle-in-cell transfer (Jiang, Schroeder & Teran 2017, for general
+    /// shape functions): node to point `v_p = sum_a N_a v_a`, `B_p = sum_a N_a v_a (x_a -
+    /// x_p)^T`; point to node `m_a v_a = sum_p m_p N_a (v_p + B_p D_p^{-1} (x_a - x_p))`,
+    /// `D_p = sum_a N_a (x_a - x_p) (x_a - x_p)^T` of the new functions. Linear and angular
+    /// momentum exactly, affine fields exactly where the functions' second moments `D_p` are
+    /// unchanged (rigid motions, frozen functions).
+    Apic,
 }
 
 impl Default for SolverSection {

@@ -379,6 +379,69 @@ pub fn fit_recht_ipson(csv: &Path) -> Result<()> {
     Ok(())
 }
 
+/// The booked terms of the energy budget, bottom of the stack first (history.csv columns).
+const BUDGET: [(&str, &str); 8] = [
+    ("kinetic_energy", "kinetic"),
+    ("internal_energy", "internal (stored)"),
+    ("plastic_work", "plastic work"),
+    ("erosion_energy", "erosion"),
+    ("heating_energy", "heating (thermal softening)"),
+    ("contact_energy", "seizing contact"),
+    ("transfer_energy", "velocity transfer"),
+    ("mass_scaling_energy", "mass scaling"),
+];
+
+/// The stacked energy budget of one run (`energy-budget.png/svg`): the booked terms stacked
+/// over time, against the energy supplied, `E_0 + W_ext`; the gap between the stack's top and
+/// that line is the unbooked energy. Nothing is drawn for a history without the budget's
+/// columns (written before they existed).
+fn plot_energy_budget(history: &Path) -> Result<Vec<PathBuf>> {
+    let mut reader = csv::Reader::from_path(history).with_context(|| format!("{}: cannot read", history.display()))?;
+    let headers = reader.headers().with_context(|| format!("{}: no header", history.display()))?.clone();
+    let column = |name: &str| headers.iter().position(|h| h == name);
+    let (Some(time), Some(external)) = (column("time"), column("external_work")) else {
+        return Ok(Vec::new());
+    };
+    let Some(columns) = BUDGET.iter().map(|(c, _)| column(c)).collect::<Option<Vec<usize>>>() else {
+        return Ok(Vec::new());
+    };
+    let mut stacks: Vec<Vec<(f64, f64)>> = vec![Vec::new(); BUDGET.len()];
+    let mut supplied = Vec::new();
+    let mut initial = None;
+    for (i, row) in reader.records().enumerate() {
+        let row = row.with_context(|| format!("{}: row {}", history.display(), i + 2))?;
+        let value = |c: usize| row[c].parse::<f64>().unwrap_or(f64::NAN);
+        let terms: Vec<f64> = columns.iter().map(|&c| value(c)).collect();
+        let start = *initial.get_or_insert_with(|| terms.iter().sum::<f64>() - value(external));
+        if i % 10 != 0 {
+            continue;
+        }
+        let t = value(time) * 1e6;
+        let mut top = 0.0;
+        for (stack, term) in stacks.iter_mut().zip(&terms) {
+            top += term;
+            stack.push((t, top));
+        }
+        supplied.push((t, start + value(external)));
+    }
+    let mut series: Vec<Series> = BUDGET
+        .iter()
+        .zip(stacks)
+        .enumerate()
+        .map(|(k, ((_, label), pts))| Series::new(*label, pts, Draw::Area).coloured(k))
+        .rev()
+        .collect();
+    series.push(Series::new("supplied: E0 + external work", supplied, Draw::Line).coloured(5));
+    Figure {
+        title: "Energy budget (stacked)".into(),
+        x_label: "time (us)".into(),
+        y_label: "energy (J)".into(),
+        series,
+        log_log: false,
+    }
+    .write(&history.with_file_name("energy-budget"))
+}
+
 /// Energy and projectile-velocity histories of one run (`energy.png/svg`,
 /// `projectile-velocity.png/svg` in its directory).
 pub fn plot_run(directory: &Path) -> Result<Vec<PathBuf>> {
@@ -411,6 +474,7 @@ pub fn plot_run(directory: &Path) -> Result<Vec<PathBuf>> {
         log_log: false,
     }
     .write(&directory.join("energy"))?;
+    written.extend(plot_energy_budget(&history)?);
     let bodies = directory.join("bodies.csv");
     let mut reader = csv::Reader::from_path(&bodies).with_context(|| format!("{}: cannot read", bodies.display()))?;
     let headers = reader.headers().with_context(|| format!("{}: no header", bodies.display()))?.clone();

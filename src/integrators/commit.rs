@@ -4,6 +4,7 @@
 
 use super::energy_step::EnergyStep;
 use super::trial::StepKernel;
+use crate::action::scatter::deterministic_sum;
 use crate::case::TimeStepRule;
 use crate::physics::fracture::fail_points;
 use crate::simulation::{Simulation, SolverError};
@@ -37,9 +38,13 @@ impl Simulation {
             velocity,
             newton_iterations,
             external_work,
+            wall_work,
+            mass_scaling_energy,
             discrete_energy,
         } = kernel;
         self.external_work += external_work;
+        self.energy_accounts.wall_work += wall_work;
+        self.energy_accounts.mass_scaling += mass_scaling_energy;
         if self.settings.time_step == TimeStepRule::Energy {
             // KMOW: the next step conserves this step's discrete energy (with its defect).
             self.energy_target = Some(discrete_energy);
@@ -66,7 +71,11 @@ impl Simulation {
             *c = if *failed { Matrix3::zeros() } else { u.cauchy };
         });
         p.first_piola_stress = first_piola;
-        p.stored_energy.par_iter_mut().zip(&updates).for_each(|(w, u)| *w = u.stored_energy);
+        // The stored energy at the end of the step is at its heated temperature; the heating's
+        // change of it is booked (see `EnergyAccounts::heating`).
+        p.stored_energy.par_iter_mut().zip(&updates).for_each(|(w, u)| *w = u.stored_energy + u.heating_energy);
+        self.energy_accounts.heating -=
+            deterministic_sum(p.len(), |i| p.reference_volume[i] * updates[i].heating_energy);
         p.tensile_energy.par_iter_mut().zip(&updates).for_each(|(w, u)| *w = u.tensile_energy);
         p.dissipated_energy.par_iter_mut().zip(&updates).for_each(|(d, u)| *d += u.dissipated_energy);
         p.dissipation_potential.par_iter_mut().zip(&updates).for_each(|(d, u)| *d += u.dissipation_potential);

@@ -68,6 +68,15 @@ impl Simulation {
                 impulse.dot(&velocity_mid[a])
             });
         }
+        // The step balances the kinetic energy of the kick masses; the nodes' own masses carry
+        // the rest of the change, which the added mass took or gave.
+        let mass_scaling_energy = match kick_mass {
+            Some(kick) => deterministic_sum(n, |a| {
+                0.5 * (kick[a] - self.nodes.mass[a])
+                    * (velocity[a].norm_squared() - self.nodes.velocity[a].norm_squared())
+            }),
+            None => 0.0,
+        };
         // E_k = |y - x_k|^2_M / (2 h^2) + (U(x_k) + U(y)) / 2 with the masses of the kick.
         let kinetic = deterministic_sum(n, |a| 0.5 * kick[a] * velocity_mid[a].norm_squared());
         let p = &self.points;
@@ -88,6 +97,8 @@ impl Simulation {
             velocity,
             newton_iterations: 0,
             external_work,
+            wall_work,
+            mass_scaling_energy,
             discrete_energy,
         })
     }

@@ -275,6 +275,8 @@ impl Simulation {
             velocity,
             newton_iterations,
             external_work,
+            wall_work: 0.0,
+            mass_scaling_energy: 0.0,
             discrete_energy,
         })
     }

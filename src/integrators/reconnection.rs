@@ -46,17 +46,20 @@ impl Simulation {
         clock.book_measured(Stage::Neighbourhoods, self.shape.search_seconds);
         clock.book_measured(Stage::ShapeFunctions, self.shape.lme_seconds);
         clock.book(Stage::Transfer);
-        let projection_iterations = self.transfer_velocities((momentum_before, angular_before), kinetic_before);
+        let transfer = self.transfer_velocities((momentum_before, angular_before), kinetic_before);
+        let kinetic_after = self.nodal_kinetics().0;
+        self.energy_accounts.contact += transfer.contact_loss;
+        self.energy_accounts.transfer += kinetic_before - kinetic_after - transfer.contact_loss;
         if let Some(target) = self.energy_target {
             // The transfer's change of kinetic energy is booked, not chased by the step.
-            self.energy_target = Some(target + self.nodal_kinetics().0 - kinetic_before);
+            self.energy_target = Some(target + kinetic_after - kinetic_before);
         }
         clock.book(Stage::Transfer);
         self.update_forces_after_reconnection();
         clock.book(Stage::Forces);
         Ok(Reconnection {
             lme_iterations: self.shape.newton_iterations,
-            projection_iterations,
+            projection_iterations: transfer.iterations,
             orphans: orphans.len(),
             contact_fallbacks: self.shape.contact_fallbacks,
         })

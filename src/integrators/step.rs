@@ -5,7 +5,7 @@ use crate::action::interpolation::ShapeFunctions;
 use crate::action::quadrature::Quadrature;
 use crate::action::scatter::deterministic_sum;
 use crate::case::{CaseError, LoadedCase, Mode, VelocityTransfer};
-use crate::diagnostics::{Stage, StageClock, StageTimes, StepReport};
+use crate::diagnostics::{EnergyAccounts, Stage, StageClock, StageTimes, StepReport};
 use crate::kinematics::discretisation::Discretisation;
 use crate::kinematics::shape_functions::LmeSettings;
 use crate::physics::boundary::Constraints;
@@ -123,7 +123,9 @@ impl Simulation {
             first_piola_stress: vec![Matrix3::zeros(); n_points],
             stored_energy: vec![0.0; n_points],
             tensile_energy: vec![0.0; n_points],
+            velocity_moment: Vec::new(),
             dissipated_energy: vec![0.0; n_points],
+            eroded_energy: vec![0.0; n_points],
             dissipation_potential: vec![0.0; n_points],
             wave_speed,
             spacing: d.point_spacing.clone(),
@@ -155,6 +157,7 @@ impl Simulation {
             step: 0,
             time: 0.0,
             external_work: 0.0,
+            energy_accounts: EnergyAccounts::default(),
             last: StepReport::default(),
             timings: StageTimes::default(),
             last_transfer_blend: 1.0,
@@ -195,10 +198,22 @@ impl Simulation {
             deterministic_sum(mass.len(), |p| velocity[p] * mass[p]),
             deterministic_sum(mass.len(), |p| position[p].cross(&(velocity[p] * mass[p]))),
         );
-        let kinetic = deterministic_sum(mass.len(), |p| 0.5 * mass[p] * velocity[p].norm_squared());
+        let mut kinetic = deterministic_sum(mass.len(), |p| 0.5 * mass[p] * velocity[p].norm_squared());
+        if sim.settings.velocity_transfer == VelocityTransfer::Apic {
+            // The nodes hold the initial (affine per body) field: its moments give it exactly,
+            // with the nodal kinetic energy of the field (above the points' where it rotates
+            // or strains: the nodes' second moment of mass is the larger).
+            sim.points.velocity_moment = sim.velocity_moments(&sim.nodes.velocity);
+            kinetic = kinetic.max(sim.nodal_kinetics().0);
+        }
         sim.transfer_velocities(momenta, kinetic);
-        if sim.settings.velocity_transfer != VelocityTransfer::Flip {
-            sim.points.velocity = sim.shape.interpolate(&sim.nodes.velocity);
+        match sim.settings.velocity_transfer {
+            VelocityTransfer::Flip => {}
+            VelocityTransfer::Apic => {
+                let velocity = sim.nodes.velocity.clone();
+                sim.points.velocity = sim.point_velocities_after_step(&velocity);
+            }
+            _ => sim.points.velocity = sim.shape.interpolate(&sim.nodes.velocity),
         }
         sim.update_forces_after_reconnection();
         Ok(sim)

@@ -8,7 +8,7 @@ use crate::action::projection::{correct_momenta, Constraint};
 use crate::action::scatter::deterministic_sum;
 use crate::case::VelocityTransfer;
 use crate::simulation::Simulation;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3, Vector4};
 use rayon::prelude::*;
 
 /// Relative residual of the consistent-mass velocity projection. The warm start (the nodal
@@ -23,13 +23,70 @@ pub const PROJECTION_MAX_ITERATIONS: usize = 10;
 /// nodal masses move the kinetic energy of an exactly transferred rigid motion by about this
 /// much, which must not throw the exact transfer away.
 pub const TRANSFER_ENERGY_SLACK: f64 = 1e-6;
+/// APIC: eigenvalues of the second moment `D_p` below this share of its largest are left out
+/// of its inverse (a point whose nodes lie nearly in a plane carries no affine velocity across
+/// it).
+pub const MOMENT_CUTOFF: f64 = 1e-8;
+
+/// What a reconnection's velocity transfer did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Transfer {
+    /// Conjugate-gradient iterations of the projection (0 for the others).
+    pub iterations: usize,
+    /// The between-body part of the kinetic energy the average removed at nodes fed by several
+    /// bodies (seizing contact; see `EnergyAccounts::contact`).
+    pub contact_loss: f64,
+}
+
+/// The blend `base + theta (target - base)` of two nodal velocity fields with the largest
+/// `theta` in [0, 1] whose kinetic energy (lumped `mass`) stays within `kinetic_energy`
+/// (with `TRANSFER_ENERGY_SLACK`): `(theta, blend)`. The base must not exceed it (an average
+/// does not, by Jensen's inequality).
+fn blend_within(
+    mass: &[f64],
+    base: &[Vector3<f64>],
+    target: &[Vector3<f64>],
+    kinetic_energy: f64,
+) -> (f64, Vec<Vector3<f64>>) {
+    let n = mass.len();
+    let k_base = deterministic_sum(n, |a| 0.5 * mass[a] * base[a].norm_squared());
+    let b = deterministic_sum(n, |a| mass[a] * base[a].dot(&(target[a] - base[a])));
+    let c = deterministic_sum(n, |a| 0.5 * mass[a] * (target[a] - base[a]).norm_squared());
+    let allowed = kinetic_energy * (1.0 + TRANSFER_ENERGY_SLACK);
+    let theta = if k_base + b + c <= allowed || c <= 0.0 {
+        1.0
+    } else {
+        let disc = (b * b - 4.0 * c * (k_base - allowed)).max(0.0);
+        ((-b + disc.sqrt()) / (2.0 * c)).clamp(0.0, 1.0)
+    };
+    (theta, (0..n).into_par_iter().map(|a| base[a] + (target[a] - base[a]) * theta).collect())
+}
+
+/// `D^{-1}` of a symmetric positive semi-definite second moment, without the directions whose
+/// eigenvalue is below `MOMENT_CUTOFF` of the largest.
+fn moment_inverse(d: &Matrix3<f64>) -> Matrix3<f64> {
+    let eigen = d.symmetric_eigen();
+    let largest = eigen.eigenvalues.max();
+    if !(largest > 0.0) || !largest.is_finite() {
+        return Matrix3::zeros();
+    }
+    let mut inverse = Matrix3::zeros();
+    for i in 0..3 {
+        let lambda = eigen.eigenvalues[i];
+        if lambda > MOMENT_CUTOFF * largest {
+            let e = eigen.eigenvectors.column(i);
+            inverse += e * e.transpose() / lambda;
+        }
+    }
+    inverse
+}
 
 impl Simulation {
     /// The material points' velocities after a step whose nodal velocities went from the
     /// current ones to `velocity`: FLIP adds the interpolated increment, blended with a share
-    /// `1 - flip_fraction` of the interpolated velocity; PIC and the projection take the
-    /// interpolation.
-    pub(crate) fn point_velocities_after_step(&self, velocity: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
+    /// `1 - flip_fraction` of the interpolated velocity; PIC, APIC and the projection take the
+    /// interpolation (APIC also the velocity moments, at the current positions).
+    pub(crate) fn point_velocities_after_step(&mut self, velocity: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
         let n = self.nodes.len();
         match self.settings.velocity_transfer {
             VelocityTransfer::Flip => {
@@ -50,21 +107,122 @@ impl Simulation {
                 }
             }
             VelocityTransfer::Pic | VelocityTransfer::Projection => self.shape.interpolate(velocity),
+            VelocityTransfer::Apic => {
+                self.points.velocity_moment = self.velocity_moments(velocity);
+                self.shape.interpolate(velocity)
+            }
         }
     }
 
-    /// Nodal velocities on the new shape functions from the material points' velocities;
-    /// returns the projection's iterations (0 for the averaging transfers). The projection
-    /// keeps the nodal `momenta` = (linear, angular) of before the reconnection and never
-    /// raises the nodal kinetic energy above `kinetic_energy` (that of before).
-    pub(crate) fn transfer_velocities(&mut self, momenta: (Vector3<f64>, Vector3<f64>), kinetic_energy: f64) -> usize {
+    /// APIC's node-to-point moments `B_p = sum_a N_a v_a (x_a - x_p)^T` of nodal velocities
+    /// `velocity` at the current positions.
+    pub(crate) fn velocity_moments(&self, velocity: &[Vector3<f64>]) -> Vec<Matrix3<f64>> {
+        let h = &self.shape.neighbourhoods;
+        let (x, xp) = (&self.nodes.position, &self.points.position);
+        (0..h.point_offsets.len() - 1)
+            .into_par_iter()
+            .map(|p| {
+                h.pairs(p)
+                    .map(|k| {
+                        let a = h.pair_node[k] as usize;
+                        velocity[a] * (x[a] - xp[p]).transpose() * self.shape.value[k]
+                    })
+                    .sum()
+            })
+            .collect()
+    }
+
+    /// APIC's affine velocity gradients `C_p = B_p D_p^{-1}` on the current shape functions.
+    fn affine_gradients(&self) -> Vec<Matrix3<f64>> {
+        let h = &self.shape.neighbourhoods;
+        let (x, xp) = (&self.nodes.position, &self.points.position);
+        (0..h.point_offsets.len() - 1)
+            .into_par_iter()
+            .map(|p| {
+                let d: Matrix3<f64> = h
+                    .pairs(p)
+                    .map(|k| {
+                        let r = x[h.pair_node[k] as usize] - xp[p];
+                        r * r.transpose() * self.shape.value[k]
+                    })
+                    .sum();
+                self.points.velocity_moment[p] * moment_inverse(&d)
+            })
+            .collect()
+    }
+
+    /// The kinetic energy the average removes between bodies at shared nodes:
+    /// `sum_a [sum_b |P_ab|^2 / (2 M_ab) - |P_a|^2 / (2 m_a)]`, `M_ab` and `P_ab` the mass and
+    /// momentum body `b` gives node `a` with the pairs' velocities `u(p, k)`.
+    fn contact_loss(&self, shared: &[bool], u: &(impl Fn(usize, usize) -> Vector3<f64> + Sync)) -> f64 {
         let n = self.nodes.len();
-        // v_a = sum_p m_p v_p N_a / m_a: linear momentum exactly (partition of unity), angular
-        // momentum exactly (linear reproduction), and by Jensen's inequality no more kinetic
-        // energy than the material points carry.
-        let momentum: Vec<Vector3<f64>> =
-            self.points.mass.par_iter().zip(&self.points.velocity).map(|(m, v)| v * *m).collect();
-        let nodal = self.shape.gather_vector(&momentum, n);
+        let (mass, body) = (&self.points.mass, &self.points.body);
+        let mut by_body = Vec::new();
+        for b in 0..self.bodies.len() as u32 {
+            by_body.push(self.shape.scatter(n, |p, k| {
+                if body[p] == b {
+                    let w = mass[p] * self.shape.value[k];
+                    let v = u(p, k) * w;
+                    Vector4::new(w, v.x, v.y, v.z)
+                } else {
+                    Vector4::zeros()
+                }
+            }));
+        }
+        deterministic_sum(n, |a| {
+            if !shared[a] {
+                return 0.0;
+            }
+            let (mut m, mut momentum, mut separate) = (0.0, Vector3::zeros(), 0.0);
+            for gathered in &by_body {
+                let g = gathered[a];
+                if g[0] > 0.0 {
+                    let pb = Vector3::new(g[1], g[2], g[3]);
+                    separate += 0.5 * pb.norm_squared() / g[0];
+                    m += g[0];
+                    momentum += pb;
+                }
+            }
+            if m > 0.0 {
+                separate - 0.5 * momentum.norm_squared() / m
+            } else {
+                0.0
+            }
+        })
+    }
+
+    /// Nodal velocities on the new shape functions from the material points' velocities
+    /// (APIC: their affine fields), and the seizing contact's loss. The projection keeps the
+    /// nodal `momenta` = (linear, angular) of before the reconnection and never raises the
+    /// nodal kinetic energy above `kinetic_energy` (that of before).
+    pub(crate) fn transfer_velocities(
+        &mut self,
+        momenta: (Vector3<f64>, Vector3<f64>),
+        kinetic_energy: f64,
+    ) -> Transfer {
+        let n = self.nodes.len();
+        // v_a = sum_p m_p u_pa N_a / m_a, u_pa = v_p (APIC: v_p + C_p (x_a - x_p)): linear
+        // momentum exactly (partition of unity), angular momentum exactly (linear
+        // reproduction; APIC: with C_p = B_p D_p^{-1} of these functions), and by Jensen's
+        // inequality no more kinetic energy than the u_pa carry.
+        let affine = if self.settings.velocity_transfer == VelocityTransfer::Apic {
+            self.affine_gradients()
+        } else {
+            Vec::new()
+        };
+        let h = &self.shape.neighbourhoods;
+        let (x, xp, vp) = (&self.nodes.position, &self.points.position, &self.points.velocity);
+        let u = |p: usize, k: usize| -> Vector3<f64> {
+            if affine.is_empty() {
+                vp[p]
+            } else {
+                vp[p] + affine[p] * (x[h.pair_node[k] as usize] - xp[p])
+            }
+        };
+        let mass = &self.points.mass;
+        let nodal = self.shape.scatter(n, |p, k| u(p, k) * (mass[p] * self.shape.value[k]));
+        let shared = self.shape.shared_nodes(&self.points.body, &self.nodes.body, n);
+        let contact_loss = if shared.iter().any(|s| *s) { self.contact_loss(&shared, &u) } else { 0.0 };
         let mut average: Vec<Vector3<f64>> = nodal
             .par_iter()
             .zip(&self.nodes.mass)
@@ -74,6 +232,27 @@ impl Simulation {
         let iterations = match self.settings.velocity_transfer {
             VelocityTransfer::Pic | VelocityTransfer::Flip => {
                 self.nodes.velocity = average;
+                0
+            }
+            VelocityTransfer::Apic => {
+                // The affine parts are consistent only where the functions' second moments are
+                // unchanged; where they changed (contact, cracks, orphaned neighbourhoods) they
+                // can overshoot, so the affine share is cut back towards the plain average as
+                // far as needed to keep K <= K_before, and the rigid correction restores the
+                // momenta the cut changed **(ours)**.
+                let plain_momentum = self.shape.scatter(n, |p, k| vp[p] * (mass[p] * self.shape.value[k]));
+                let mut plain: Vec<Vector3<f64>> = plain_momentum
+                    .par_iter()
+                    .zip(&self.nodes.mass)
+                    .map(|(p, m)| if *m > 0.0 { p / *m } else { Vector3::zeros() })
+                    .collect();
+                self.constraints.apply(&mut plain);
+                let (theta, mut v) = blend_within(&self.nodes.mass, &plain, &average, kinetic_energy);
+                if theta < 1.0 && self.constraints.is_empty() {
+                    correct_momenta(&self.nodes.position, &self.nodes.mass, momenta, &mut v, None);
+                }
+                self.last_transfer_blend = theta;
+                self.nodes.velocity = v;
                 0
             }
             VelocityTransfer::Projection => {
@@ -96,7 +275,6 @@ impl Simulation {
                 // Seizing contact is the averaging (METHOD.md section 5); the projection would
                 // keep the velocity jump between bodies that meet. Nodes shared by two bodies
                 // therefore take the average, and the other nodes restore the momenta **(ours)**.
-                let shared = self.shape.shared_nodes(&self.points.body, &self.nodes.body, n);
                 if shared.iter().any(|s| *s) {
                     for a in 0..n {
                         if shared[a] {
@@ -112,25 +290,14 @@ impl Simulation {
                 // can overshoot near velocity jumps (bodies meeting): blend back towards the
                 // average as far as needed to keep K <= K_before, so that the transfer never
                 // feeds energy into the motion.
-                let mass = &self.nodes.mass;
-                let k_average = deterministic_sum(n, |a| 0.5 * mass[a] * average[a].norm_squared());
-                let b = deterministic_sum(n, |a| mass[a] * average[a].dot(&(v[a] - average[a])));
-                let c = deterministic_sum(n, |a| 0.5 * mass[a] * (v[a] - average[a]).norm_squared());
-                let allowed = kinetic_energy * (1.0 + TRANSFER_ENERGY_SLACK);
-                let theta = if k_average + b + c <= allowed || c <= 0.0 {
-                    1.0
-                } else {
-                    let disc = (b * b - 4.0 * c * (k_average - allowed)).max(0.0);
-                    ((-b + disc.sqrt()) / (2.0 * c)).clamp(0.0, 1.0)
-                };
+                let (theta, v) = blend_within(&self.nodes.mass, &average, &v, kinetic_energy);
                 self.last_transfer_blend = theta;
-                self.nodes.velocity =
-                    (0..n).into_par_iter().map(|a| average[a] + (v[a] - average[a]) * theta).collect();
+                self.nodes.velocity = v;
                 it
             }
         };
         self.constraints.apply(&mut self.nodes.velocity);
         self.constraints.apply_walls_at(&self.nodes.position, &mut self.nodes.velocity);
-        iterations
+        Transfer { iterations, contact_loss }
     }
 }

@@ -25,6 +25,11 @@ pub struct StepKernel {
     /// Work of the external forces (and of the reactions holding prescribed velocities) over
     /// the step.
     pub external_work: f64,
+    /// Of the external work: the rigid walls' (their impacts' loss, <= 0).
+    pub wall_work: f64,
+    /// Kinetic energy of the mass added by selective mass scaling over the step (see
+    /// [`crate::diagnostics::EnergyAccounts::mass_scaling`]).
+    pub mass_scaling_energy: f64,
     /// The step's discrete energy `E_k = |x_{k+1} - x_k|^2_M / (2 h^2) + U_q` (METHOD.md
     /// section 4), `U` = stored + dissipated energy - external work.
     pub discrete_energy: f64,
@@ -63,6 +68,7 @@ impl Simulation {
             tensile_energy: 0.0,
             dissipated_energy: 0.0,
             dissipation_potential: 0.0,
+            heating_energy: 0.0,
             plastic_power: 0.0,
             wave_speed: p.wave_speed[i],
         }

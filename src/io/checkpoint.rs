@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Layout version of `state.bin`.
-pub const FORMAT: u32 = 5;
+pub const FORMAT: u32 = 6;
 /// The checkpoint directory inside a run's output directory.
 pub const DIRECTORY: &str = "checkpoint";
 const FILE: &str = "state.bin";
@@ -45,6 +45,7 @@ pub struct SimulationState {
     pub step: u64,
     pub time: f64,
     pub external_work: f64,
+    pub energy_accounts: crate::diagnostics::EnergyAccounts,
     pub last: StepReport,
     pub timings: StageTimes,
     pub last_transfer_blend: f64,
@@ -91,6 +92,7 @@ impl SimulationState {
             step: sim.step,
             time: sim.time,
             external_work: sim.external_work,
+            energy_accounts: sim.energy_accounts,
             last: sim.last,
             timings: sim.timings,
             last_transfer_blend: sim.last_transfer_blend,
@@ -118,6 +120,7 @@ impl SimulationState {
         sim.step = self.step;
         sim.time = self.time;
         sim.external_work = self.external_work;
+        sim.energy_accounts = self.energy_accounts;
         sim.last = self.last;
         sim.timings = self.timings;
         sim.last_transfer_blend = self.last_transfer_blend;

@@ -12,7 +12,7 @@ use nalgebra::Vector3;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-pub const HISTORY_HEADER: &str = "step,time,dt,kinetic_energy,internal_energy,dissipated_energy,external_work,total_energy,momentum_x,momentum_y,momentum_z,angular_momentum_x,angular_momentum_y,angular_momentum_z,newton_iterations,energy_defect,limiting_point,lme_iterations,projection_iterations,failures,contact_fallbacks,mass_scaled_nodes,discrete_energy";
+pub const HISTORY_HEADER: &str = "step,time,dt,kinetic_energy,internal_energy,dissipated_energy,external_work,total_energy,momentum_x,momentum_y,momentum_z,angular_momentum_x,angular_momentum_y,angular_momentum_z,newton_iterations,energy_defect,limiting_point,lme_iterations,projection_iterations,failures,contact_fallbacks,mass_scaled_nodes,discrete_energy,plastic_work,erosion_energy,heating_energy,contact_energy,transfer_energy,mass_scaling_energy,wall_work";
 pub const BODIES_HEADER: &str = "time,body,mass,com_x,com_y,com_z,velocity_x,velocity_y,velocity_z,failed_points";
 
 /// Writes one run's output directory.
@@ -97,7 +97,7 @@ impl OutputWriter {
         self.history_rows += 1;
         let _ = writeln!(
             self.history,
-            "{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{},{:.17e},{},{},{},{},{},{},{:.17e}",
+            "{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{},{:.17e},{},{},{},{},{},{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e}",
             sim.step,
             sim.time,
             report.dt,
@@ -121,6 +121,13 @@ impl OutputWriter {
             report.contact_fallbacks,
             report.mass_scaled_nodes,
             report.discrete_energy,
+            d.plastic_work,
+            d.erosion_energy,
+            d.accounts.heating,
+            d.accounts.contact,
+            d.accounts.transfer,
+            d.accounts.mass_scaling,
+            d.accounts.wall_work,
         );
     }
 

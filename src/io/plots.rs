@@ -24,6 +24,8 @@ pub enum Draw {
     Line,
     Points,
     LineAndPoints,
+    /// Filled down to zero (a stacked figure draws its cumulative sums, top first).
+    Area,
 }
 
 /// One named data series.
@@ -142,6 +144,15 @@ impl Figure {
                         .copied()
                         .filter(|(x, y)| x.is_finite() && y.is_finite() && (!self.log_log || (*x > 0.0 && *y > 0.0)))
                         .collect();
+                    if s.draw == Draw::Area {
+                        chart
+                            .draw_series(AreaSeries::new(pts.clone(), 0.0, colour.mix(0.55)).border_style(colour))
+                            .map_err(e)?
+                            .label(s.label.as_str())
+                            .legend(move |(x, y)| {
+                                Rectangle::new([(x, y - 5), (x + 20, y + 5)], colour.mix(0.55).filled())
+                            });
+                    }
                     if matches!(s.draw, Draw::Line | Draw::LineAndPoints) {
                         chart
                             .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))

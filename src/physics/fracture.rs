@@ -302,7 +302,7 @@ impl Eigenerosion {
 pub fn fail_points(points: &mut MaterialPoints, failed: &[usize]) {
     for &p in failed {
         points.failed[p] = true;
-        points.dissipated_energy[p] += points.stored_energy[p];
+        points.eroded_energy[p] += points.stored_energy[p];
         points.dissipation_potential[p] += points.stored_energy[p];
         points.stored_energy[p] = 0.0;
         points.tensile_energy[p] = 0.0;

@@ -96,6 +96,7 @@ impl Material for Hencky {
             tensile_energy: self.tensile_energy(&e),
             dissipated_energy: 0.0,
             dissipation_potential: 0.0,
+            heating_energy: 0.0,
             plastic_power: 0.0,
             wave_speed: (self.moduli.p_wave() / (self.density / j)).sqrt(),
         })
@@ -148,6 +149,7 @@ impl Material for NeoHookean {
             tensile_energy: tensile,
             dissipated_energy: 0.0,
             dissipation_potential: 0.0,
+            heating_energy: 0.0,
             plastic_power: 0.0,
             wave_speed: (current.max(self.moduli.p_wave()) / (self.density / j)).sqrt(),
         })

@@ -411,6 +411,18 @@ impl J2Thermoviscoplastic {
             temperature: (temperature + heat).min(melting),
         };
         let stored = shear * dev_e.norm_squared() + volumetric_energy;
+        let heating_energy = if new_state.temperature != temperature {
+            let (shear_heated, bulk_heated) = self.moduli(new_state.temperature);
+            let thermal_heated =
+                self.p.density * self.p.specific_heat * (new_state.temperature - self.p.reference_temperature);
+            let volumetric_heated = match &self.p.eos {
+                Some(eos) => eos.energy(self.p.density, j, thermal_heated),
+                None => 0.5 * bulk_heated * theta * theta,
+            };
+            shear_heated * dev_e.norm_squared() + volumetric_heated - stored
+        } else {
+            0.0
+        };
         let tensile = shear * dev_e.norm_squared() + if j > 1.0 { volumetric_energy.max(0.0) } else { 0.0 };
         let p_wave = volumetric_modulus.max(bulk) + 4.0 * shear / 3.0;
         if let Some(out) = tangent_out {
@@ -441,6 +453,7 @@ impl J2Thermoviscoplastic {
             tensile_energy: tensile,
             dissipated_energy: dissipated,
             dissipation_potential: potential,
+            heating_energy,
             plastic_power: dissipated / step,
             wave_speed: (p_wave.max(f64::MIN_POSITIVE) / (self.p.density / j)).sqrt(),
         };

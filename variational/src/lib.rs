@@ -74,6 +74,11 @@ pub struct Update {
     /// action and Newton's functional contain. It differs from the work (rate-dependent flow
     /// is not a potential of the rate alone), and is never booked as energy.
     pub dissipation_potential: f64,
+    /// The change of the stored energy by the step's heating at the end-of-step deformation,
+    /// `W(F_{k+1}, T_{k+1}) - W(F_{k+1}, T_k)`, per unit reference volume (J2: the moduli's
+    /// thermal softening and the equation of state's thermal pressure; the update itself runs
+    /// at `T_k`, heating is staggered). Zero for isothermal materials.
+    pub heating_energy: f64,
     /// Plastic power per unit reference volume (dissipated work / h).
     pub plastic_power: f64,
     /// Current dilatational wave speed `sqrt((K + 4G/3) / rho)` (m/s) for the stable step.

@@ -381,7 +381,8 @@ fn the_dissipated_energy_is_the_plastic_work() {
 }
 
 /// Work of the stress over a path of deformation gradients `f` (trapezoidal in `P : dF`) and
-/// what the updates book for it: the stored energy's change plus the plastic work.
+/// what the updates book for it: the stored energy's change by deformation (the heating's
+/// change at fixed `F` is not work) plus the plastic work.
 fn work_and_booked(m: &J2Thermoviscoplastic, f: &[Matrix3<f64>], step: f64) -> (f64, f64) {
     let mut state = InternalState::virgin(298.0);
     let (mut work, mut booked) = (0.0, 0.0);
@@ -390,7 +391,7 @@ fn work_and_booked(m: &J2Thermoviscoplastic, f: &[Matrix3<f64>], step: f64) -> (
         let u = m.update(fk, &state, step).unwrap();
         work += 0.5 * (p_prev + u.first_piola).dot(&(fk - f_prev));
         booked += u.stored_energy - stored_prev + u.dissipated_energy;
-        (p_prev, f_prev, stored_prev, state) = (u.first_piola, *fk, u.stored_energy, u.state);
+        (p_prev, f_prev, stored_prev, state) = (u.first_piola, *fk, u.stored_energy + u.heating_energy, u.state);
     }
     (work, booked)
 }

@@ -1,0 +1,70 @@
+//! The velocity transfers (docs/CHOICES.md, "Velocity transfer at reconnection") and the
+//! energy they are booked with ("Energy budget"): the affine (APIC) transfer keeps a rigid
+//! spin and both momenta, and what every transfer removes is booked, so that the unbooked
+//! energy of the verification runs stays at the integrator's error.
+
+use nalgebra::Vector3;
+use otm_var::case::{LoadedCase, Override};
+use otm_var::simulation::Simulation;
+use std::path::Path;
+
+fn case(name: &str, overrides: &[&str]) -> LoadedCase {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/verification").join(name);
+    let overrides: Vec<Override> = overrides.iter().map(|o| Override::parse(o).unwrap()).collect();
+    LoadedCase::load(&path, None, &overrides).unwrap()
+}
+
+fn relative(a: Vector3<f64>, b: Vector3<f64>) -> f64 {
+    (a - b).norm() / b.norm()
+}
+
+/// The free spinning block reconnecting every step with APIC: a rigid rotation is an affine
+/// field whose second moments only rotate, so the transfer keeps it: angular momentum to
+/// 1e-10 and kinetic plus stored energy to 1e-5 over 1000 steps (PIC loses the spin within 400
+/// steps).
+#[test]
+fn apic_keeps_a_rigid_spin() {
+    let loaded = case(
+        "free-spinning-block.toml",
+        &["solver.velocity_transfer=\"apic\"", "solver.reconnect_every=1", "run.end_time=1.0"],
+    );
+    let mut sim = Simulation::new(&loaded).unwrap();
+    let d0 = sim.diagnostics();
+    let mechanical = |d: &otm_var::diagnostics::Diagnostics| d.kinetic_energy + d.internal_energy;
+    let (mut angular, mut energy) = (0.0f64, 0.0f64);
+    for _ in 0..1000 {
+        sim.advance().unwrap();
+        let d = sim.diagnostics();
+        angular = angular.max(relative(d.angular_momentum, d0.angular_momentum));
+        energy = energy.max((mechanical(&d) - mechanical(&d0)).abs() / mechanical(&d0));
+    }
+    eprintln!("apic spin: angular momentum {angular:e}, kinetic + stored energy {energy:e}");
+    assert!(angular < 1e-10, "angular momentum drift {angular:e}");
+    assert!(energy < 1e-5, "energy drift {energy:e}");
+}
+
+/// Colliding blocks that seize, under each transfer: linear momentum to 1e-10, and the energy
+/// nobody booked (the contact's and transfer's losses are booked) within 1% of the initial.
+#[test]
+fn every_transfer_books_what_it_removes_in_a_collision() {
+    for transfer in ["projection", "flip", "pic", "apic"] {
+        let loaded = case("colliding-blocks.toml", &[&format!("solver.velocity_transfer=\"{transfer}\"")]);
+        let mut sim = Simulation::new(&loaded).unwrap();
+        let d0 = sim.diagnostics();
+        let mut unbooked = 0.0f64;
+        while sim.time < loaded.case.run.end_time * (1.0 - 1e-12) {
+            sim.advance().unwrap();
+            let d = sim.diagnostics();
+            unbooked = unbooked.max((d.total_energy() - d0.total_energy()).abs() / d0.total_energy());
+        }
+        let d = sim.diagnostics();
+        let removed = d.accounts.contact + d.accounts.transfer;
+        eprintln!(
+            "{transfer}: contact {:.4e} J, transfer {:.4e} J, unbooked at worst {unbooked:.2e}",
+            d.accounts.contact, d.accounts.transfer
+        );
+        assert!(relative(d.momentum, d0.momentum) < 1e-10, "{transfer}: momentum");
+        assert!(removed > 0.0, "{transfer}: a seizing collision removes kinetic energy, booked {removed:e} J");
+        assert!(unbooked < 0.01, "{transfer}: unbooked energy {unbooked:e} of the initial");
+    }
+}
