@@ -38,6 +38,11 @@ pub struct Transfer {
     pub contact_loss: f64,
 }
 
+/// Nodal velocities `p_a / m_a` of nodal momenta (zero at massless nodes).
+fn velocities_of(momentum: &[Vector3<f64>], mass: &[f64]) -> Vec<Vector3<f64>> {
+    momentum.par_iter().zip(mass).map(|(p, m)| if *m > 0.0 { p / *m } else { Vector3::zeros() }).collect()
+}
+
 /// The blend `base + theta (target - base)` of two nodal velocity fields with the largest
 /// `theta` in [0, 1] whose kinetic energy (lumped `mass`) stays within `kinetic_energy`
 /// (with `TRANSFER_ENERGY_SLACK`): `(theta, blend)`. The base must not exceed it (an average
@@ -223,11 +228,7 @@ impl Simulation {
         let nodal = self.shape.scatter(n, |p, k| u(p, k) * (mass[p] * self.shape.value[k]));
         let shared = self.shape.shared_nodes(&self.points.body, &self.nodes.body, n);
         let contact_loss = if shared.iter().any(|s| *s) { self.contact_loss(&shared, &u) } else { 0.0 };
-        let mut average: Vec<Vector3<f64>> = nodal
-            .par_iter()
-            .zip(&self.nodes.mass)
-            .map(|(p, m)| if *m > 0.0 { p / *m } else { Vector3::zeros() })
-            .collect();
+        let mut average = velocities_of(&nodal, &self.nodes.mass);
         self.constraints.apply(&mut average);
         let iterations = match self.settings.velocity_transfer {
             VelocityTransfer::Pic | VelocityTransfer::Flip => {
@@ -241,11 +242,7 @@ impl Simulation {
                 // far as needed to keep K <= K_before, and the rigid correction restores the
                 // momenta the cut changed **(ours)**.
                 let plain_momentum = self.shape.scatter(n, |p, k| vp[p] * (mass[p] * self.shape.value[k]));
-                let mut plain: Vec<Vector3<f64>> = plain_momentum
-                    .par_iter()
-                    .zip(&self.nodes.mass)
-                    .map(|(p, m)| if *m > 0.0 { p / *m } else { Vector3::zeros() })
-                    .collect();
+                let mut plain = velocities_of(&plain_momentum, &self.nodes.mass);
                 self.constraints.apply(&mut plain);
                 let (theta, mut v) = blend_within(&self.nodes.mass, &plain, &average, kinetic_energy);
                 if theta < 1.0 && self.constraints.is_empty() {
