@@ -17,6 +17,10 @@ pub enum Outcome {
     Interrupted,
     /// A numerical failure; the last frame and the summary were written.
     Failed(SolverError),
+    /// An output could not be written (a full disk, a file-size limit, a path that is not a
+    /// directory): the run stopped there, and the summary says so where it still can be
+    /// written.
+    OutputFailed(String),
 }
 
 /// What the progress display is told after each step.
@@ -132,18 +136,29 @@ pub fn run(
                 conservation.record(&d);
                 writer.history_row(sim, &d, &report);
                 if sim.time >= next_output * (1.0 - 1e-9) {
-                    writer.frame(sim, None)?;
-                    last_frame_time = sim.time;
-                    while next_output <= sim.time * (1.0 + 1e-9) {
-                        next_output += output_interval;
+                    if let Err(e) = writer.frame(sim, None) {
+                        outcome = Outcome::OutputFailed(format!("{e:#}"));
+                        break;
                     }
+                    last_frame_time = sim.time;
+                    next_output = next_after(sim.time, output_interval);
                 }
                 if sim.time >= next_checkpoint * (1.0 - 1e-9) {
                     let interval = control.checkpoint_interval.expect("finite only with an interval");
-                    while next_checkpoint <= sim.time * (1.0 + 1e-9) {
-                        next_checkpoint += interval;
+                    next_checkpoint = next_after(sim.time, interval);
+                    let written = checkpoint(
+                        sim,
+                        writer,
+                        &conservation,
+                        next_output,
+                        next_checkpoint,
+                        last_frame_time,
+                        &ballistics,
+                    );
+                    if let Err(e) = written {
+                        outcome = Outcome::OutputFailed(format!("{e:#}"));
+                        break;
                     }
-                    checkpoint(sim, writer, &conservation, next_output, next_checkpoint, last_frame_time, &ballistics)?;
                 }
                 progress(&Progress {
                     sim,
@@ -170,6 +185,8 @@ pub fn run(
         }
         Outcome::Completed if sim.time != last_frame_time => writer.frame(sim, None)?,
         Outcome::Completed => {}
+        // The outputs are as far as they got; only the summary is still tried.
+        Outcome::OutputFailed(_) => {}
     }
     let wall_seconds = start.elapsed().as_secs_f64();
     let result = RunResult {
@@ -188,6 +205,13 @@ pub fn run(
     }
     writer.summary(&table)?;
     Ok(result)
+}
+
+/// The first multiple of `interval` after `time` (beyond a relative 1e-9), in closed form: a
+/// loop adding the interval would never end once the interval is below the resolution of the
+/// time.
+fn next_after(time: f64, interval: f64) -> f64 {
+    ((time * (1.0 + 1e-9) / interval).floor() + 1.0) * interval
 }
 
 /// The `[energy]` budget of `summary.toml` at the end of a run (J): where the initial energy
@@ -224,6 +248,7 @@ pub fn summary(sim: &Simulation, r: &RunResult) -> toml::Table {
         Outcome::Completed => "completed".to_string(),
         Outcome::Interrupted => "interrupted".to_string(),
         Outcome::Failed(e) => format!("failed: {e}"),
+        Outcome::OutputFailed(e) => format!("failed: output: {e}"),
     };
     t.insert("status".into(), status.into());
     t.insert("wall_time".into(), r.total_wall_seconds.into());

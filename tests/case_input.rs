@@ -115,6 +115,20 @@ fn bad_inputs() -> Vec<(String, &'static str)> {
             BASE.replace("max = [0.01, 0.01, 0.01]", "max = [nan, 0.01, 0.01]"),
             "key `bodies[0].geometry`: every number must be finite, got NaN",
         ),
+        // Intervals below the time resolution: a next output time that never moved on hung
+        // the run at 100% CPU (#22).
+        (
+            BASE.replace("output_interval = 1e-6", "output_interval = 1e-30"),
+            "t.toml:4: key `run.output_interval`: 1e-30 s is below the time resolution",
+        ),
+        (
+            BASE.replace("[levels.coarse]", "[output]\ncheckpoint_interval = 1e-20\n\n[levels.coarse]"),
+            "key `output.checkpoint_interval`: 1e-20 s is below the time resolution",
+        ),
+        // A mistake inside a level is found without --level, at its line (#22: it was found
+        // only with --level, and then without a line).
+        (BASE.replace("bodies.block.spacing = 0.5e-3", "bodies.block.spacingg = 0.5e-3"), "t.toml:23: key `levels.fine.bodies.block.spacingg`: with level `fine`, key `bodies[0].spacingg`: unknown field `spacingg`"),
+        (BASE.replace("\"bodies.block.spacing\" = 2e-3", "\"bodies.block.spacing\" = -2e-3"), "t.toml:20: key `levels.coarse.bodies.block.spacing`: with level `coarse`, key `bodies[0].spacing`: must be positive"),
         // A name that would break the rows of bodies.csv (#22, CSV quoting).
         (
             BASE.replace("name = \"block\"", "name = \"le,ft\\nX\""),
@@ -140,4 +154,40 @@ fn bad_overrides_and_levels_are_errors() {
     let e = load(BASE, Some("huge"), &[]).unwrap_err().to_string();
     assert!(e.contains("no level `huge`") && e.contains("coarse, fine"), "{e}");
     assert!(Override::parse("novalue").is_err());
+}
+
+/// Radii beyond the bodies and boundaries that select no node are refused before a run (#22:
+/// `contact.radius = 1e300` ran for ever, `fracture.epsilon = 1e6` exhausted 24 GiB through
+/// the mirror images of a slab, and a boundary selecting no node passed `check`).
+#[test]
+fn what_cannot_run_is_refused_with_file_key_and_line() {
+    use otm_var::kinematics::discretisation::Discretisation;
+    use otm_var::physics::boundary::Constraints;
+    let fracture = "[fracture]\nmodel = \"eigenerosion\"\nepsilon = 1e6\n\n[levels.coarse]";
+    for (text, expected) in [
+        (
+            BASE.replace("[levels.coarse]", "[contact]\nradius = 1e300\n\n[levels.coarse]"),
+            "t.toml:20: key `contact.radius`: 1e300 m is beyond the max-ent support",
+        ),
+        (
+            BASE.replace("[levels.coarse]", "[contact]\nradius = 0.5\n\n[levels.coarse]"),
+            "key `contact.radius`: 5e-1 m is beyond",
+        ),
+        (
+            BASE.replace("[levels.coarse]", fracture),
+            "t.toml:21: key `fracture.epsilon`: 1e6 m is beyond the size of the bodies",
+        ),
+    ] {
+        let loaded = load(&text, None, &[]).unwrap();
+        let e = Discretisation::from_case(&loaded).expect_err(expected).to_string();
+        assert!(e.contains(expected), "expected `{expected}` in `{e}`");
+    }
+    let text = BASE.replace(
+        "[levels.coarse]",
+        "[[boundary]]\nbody = \"block\"\nwhere = { z_min = 0.5 }\nfix = [\"z\"]\n\n[levels.coarse]",
+    );
+    let loaded = load(&text, None, &[]).unwrap();
+    let d = Discretisation::from_case(&loaded).unwrap();
+    let e = Constraints::from_case(&loaded, &d).expect_err("no node").to_string();
+    assert!(e.contains("t.toml:21: key `boundary[0].where`: selects no node of body `block`"), "{e}");
 }

@@ -195,3 +195,26 @@ fn lattice_sphere_is_exact_in_mass_and_made_of_cubes() {
         }
     }
 }
+
+/// A mesh that never ends (a device, a pipe) or is larger than any mesh is refused by name
+/// before it is read: `/dev/zero` was read for ever, `/dev/urandom` to gigabytes.
+#[test]
+fn unbounded_gmsh_files_are_refused_before_reading() {
+    let dir = std::env::temp_dir().join(format!("otm-gmsh-unbounded-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for device in ["/dev/zero", "/dev/urandom"] {
+        let e = discretise(&Geometry::Gmsh { file: device.into() }, 1.0, CellKind::Hexahedra, &dir).unwrap_err();
+        assert!(e.to_string().contains(device) && e.to_string().contains("not a regular file"), "{e}");
+    }
+    let fifo = dir.join("pipe.msh");
+    let _ = std::fs::remove_file(&fifo);
+    assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let e = discretise(&Geometry::Gmsh { file: "pipe.msh".into() }, 1.0, CellKind::Hexahedra, &dir).unwrap_err();
+    assert!(e.to_string().contains("not a regular file"), "{e}");
+    // A sparse file: no disk used, and its size alone refuses it.
+    let huge = std::fs::File::create(dir.join("huge.msh")).unwrap();
+    huge.set_len(otm_var::kinematics::discretisation::gmsh::MAX_MESH_BYTES + 1).unwrap();
+    let e = discretise(&Geometry::Gmsh { file: "huge.msh".into() }, 1.0, CellKind::Hexahedra, &dir).unwrap_err();
+    assert!(e.to_string().contains("huge.msh") && e.to_string().contains("larger than any mesh"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -4,6 +4,9 @@
 use otm_var::case::LoadedCase;
 use otm_var::kinematics::discretisation::{estimated_cells, Discretisation};
 use proptest::prelude::*;
+
+mod mutants;
+use mutants::{apply, mutation};
 use std::path::{Path, PathBuf};
 
 fn cases() -> Vec<(PathBuf, String)> {
@@ -22,123 +25,6 @@ fn cases() -> Vec<(PathBuf, String)> {
         }
     }
     out
-}
-
-/// Fragments that break TOML and the schema in the ways people do.
-const TOKENS: &[&str] = &[
-    "=",
-    "[",
-    "]",
-    "]]",
-    "[[",
-    "{",
-    "}",
-    "\"",
-    "'",
-    ",",
-    "\n",
-    "#",
-    ".",
-    "-",
-    "1e999",
-    "-1.0",
-    "nan",
-    "inf",
-    "0",
-    "0.0",
-    "1e-300",
-    "true",
-    "\"hencky\"",
-    "[0,0]",
-    "[1,2,3,4]",
-    "x = 1",
-    "\n[[bodies]]\n",
-    "\n[solver]\n",
-    "\n[levels.coarse]\n\"bodies.plate.spacing\" = -1\n",
-    "kind = \"sphere\"",
-    "é",
-    "\u{0}",
-    "9999999999999999999999",
-];
-
-#[derive(Clone, Debug)]
-enum Mutation {
-    Delete { at: usize, len: usize },
-    Insert { at: usize, token: usize },
-    ReplaceNumber { which: usize, token: usize },
-    DuplicateLine { line: usize },
-    SwapLines { a: usize, b: usize },
-}
-
-fn mutation() -> impl Strategy<Value = Mutation> {
-    prop_oneof![
-        (any::<usize>(), 1usize..12).prop_map(|(at, len)| Mutation::Delete { at, len }),
-        (any::<usize>(), 0..TOKENS.len()).prop_map(|(at, token)| Mutation::Insert { at, token }),
-        (any::<usize>(), 0..TOKENS.len()).prop_map(|(which, token)| Mutation::ReplaceNumber { which, token }),
-        any::<usize>().prop_map(|line| Mutation::DuplicateLine { line }),
-        (any::<usize>(), any::<usize>()).prop_map(|(a, b)| Mutation::SwapLines { a, b }),
-    ]
-}
-
-fn char_boundary(text: &str, at: usize) -> usize {
-    let mut at = at % (text.len() + 1);
-    while !text.is_char_boundary(at) {
-        at -= 1;
-    }
-    at
-}
-
-fn apply(text: &str, m: &Mutation) -> String {
-    let mut t = text.to_string();
-    match *m {
-        Mutation::Delete { at, len } => {
-            let start = char_boundary(&t, at);
-            let end = char_boundary(&t, (start + len).min(t.len()));
-            if end > start {
-                t.replace_range(start..end, "");
-            }
-        }
-        Mutation::Insert { at, token } => {
-            let at = char_boundary(&t, at);
-            t.insert_str(at, TOKENS[token]);
-        }
-        Mutation::ReplaceNumber { which, token } => {
-            let numbers: Vec<(usize, usize)> = t
-                .match_indices(|c: char| c.is_ascii_digit())
-                .map(|(i, _)| i)
-                .filter(|&i| i == 0 || !t.as_bytes()[i - 1].is_ascii_alphanumeric() && t.as_bytes()[i - 1] != b'.')
-                .map(|i| {
-                    (
-                        i,
-                        t[i..]
-                            .find(|c: char| !(c.is_ascii_alphanumeric() || c == '.' || c == '-'))
-                            .map_or(t.len(), |e| i + e),
-                    )
-                })
-                .collect();
-            if !numbers.is_empty() {
-                let (s, e) = numbers[which % numbers.len()];
-                t.replace_range(s..e, TOKENS[token]);
-            }
-        }
-        Mutation::DuplicateLine { line } => {
-            let mut lines: Vec<&str> = t.lines().collect();
-            let i = line % lines.len().max(1);
-            if let Some(l) = lines.get(i).copied() {
-                lines.insert(i, l);
-            }
-            t = lines.join("\n");
-        }
-        Mutation::SwapLines { a, b } => {
-            let mut lines: Vec<&str> = t.lines().collect();
-            let n = lines.len().max(1);
-            if !lines.is_empty() {
-                lines.swap(a % n, b % n);
-            }
-            t = lines.join("\n");
-        }
-    }
-    t
 }
 
 proptest! {

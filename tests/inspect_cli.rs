@@ -223,3 +223,43 @@ fn material_paths_print_the_contract_csv() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8(out.stderr).unwrap().contains("no material `steal`"));
 }
+
+/// A first row of `nan` is data (refused as not finite), not a header, and a spacing whose
+/// square overflows is refused; whatever is printed is finite. Before, `nan,nan` was skipped
+/// as a header and `--spacing 1e155` printed NaN derivatives with exit 0.
+#[test]
+fn non_finite_coordinates_and_absurd_spacings_are_refused() {
+    let dir = scratch("nonfinite");
+    let nodes = write(&dir, "nodes.csv", "0,0\n1,0\n0,1\n1,1\n");
+    let points = write(&dir, "points.csv", "0.5,0.5\n");
+    let run = |nodes: &Path, points: &Path, spacing: &str| {
+        otm()
+            .args(["inspect", "shape-functions", "--nodes"])
+            .arg(nodes)
+            .arg("--points")
+            .arg(points)
+            .args(["--spacing", spacing])
+            .output()
+            .unwrap()
+    };
+    for first in ["nan,nan", "inf,0", "NaN,1"] {
+        let bad = write(&dir, "first.csv", &format!("{first}\n1,0\n0,1\n1,1\n"));
+        let out = run(&bad, &points, "1");
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert!(
+            out.status.code() == Some(1) && err.contains("first.csv:1") && err.contains("not a finite number"),
+            "{first}: {err}"
+        );
+    }
+    let out = run(&nodes, &points, "1e155");
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(out.status.code() == Some(1) && err.contains("--spacing"), "{err}");
+    for spacing in ["1e100", "1e-100", "1e-160", "1e30"] {
+        let out = run(&nodes, &points, spacing);
+        let text = String::from_utf8(out.stdout).unwrap();
+        assert!(out.status.code() != Some(101), "panic at --spacing {spacing}");
+        if out.status.success() {
+            assert!(!text.to_lowercase().contains("nan") && !text.contains("inf"), "--spacing {spacing}:\n{text}");
+        }
+    }
+}

@@ -349,3 +349,194 @@ fn resume_without_a_checkpoint_is_a_clear_error() {
     let message = String::from_utf8_lossy(&r.stderr);
     assert!(message.contains("no checkpoint to resume from") && message.contains("state.bin"), "{message}");
 }
+
+/// All temporary files (`.NAME.tmpPID`) under `dir`.
+fn temporaries(dir: &Path) -> Vec<PathBuf> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            found.extend(temporaries(&path));
+        } else if otm_var::io::is_temporary(&entry.file_name().to_string_lossy()) {
+            found.push(path);
+        }
+    }
+    found
+}
+
+/// Class 3 of #22: a flipped bit anywhere in the checkpoint, a truncation or trailing bytes
+/// are refused by name, and nothing is written; the intact file still resumes. Before, single
+/// flipped bits resumed with exit 0 and different results, trailing garbage was accepted.
+#[test]
+fn a_damaged_checkpoint_is_refused_by_name_and_nothing_is_written() {
+    let out = scratch("damaged");
+    assert!(griffith_run(&out).status().unwrap().success());
+    let file = out.join("checkpoint/state.bin");
+    let intact = std::fs::read(&file).unwrap();
+    let summary_before = std::fs::read(out.join("summary.toml")).unwrap();
+    let mut damaged: Vec<(String, Vec<u8>)> = Vec::new();
+    // 48 single-bit flips spread over the file, header included.
+    for k in 0..48usize {
+        let at = if k < 24 { k } else { (k * 7919 * 104_729) % intact.len() };
+        let mut bytes = intact.clone();
+        bytes[at] ^= 1 << (k % 8);
+        damaged.push((format!("bit {} of byte {at}", k % 8), bytes));
+    }
+    damaged.push(("truncated".into(), intact[..intact.len() - 1].to_vec()));
+    damaged.push(("trailing garbage".into(), [intact.as_slice(), b"garbage"].concat()));
+    damaged.push(("empty".into(), Vec::new()));
+    for (what, bytes) in &damaged {
+        std::fs::write(&file, bytes).unwrap();
+        let r = resume(&out);
+        let message = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(1), "{what}: resumed ({message})");
+        assert!(message.contains("state.bin"), "{what}: the file is named: {message}");
+        assert!(
+            message.contains("damaged checkpoint")
+                || message.contains("not an otm-var checkpoint")
+                || message.contains("checkpoint format"),
+            "{what}: {message}"
+        );
+        assert_eq!(
+            std::fs::read(out.join("summary.toml")).unwrap(),
+            summary_before,
+            "{what}: the summary is untouched"
+        );
+    }
+    std::fs::write(&file, &intact).unwrap();
+    let r = resume(&out);
+    assert!(r.status.success(), "the intact checkpoint resumes: {}", String::from_utf8_lossy(&r.stderr));
+}
+
+/// Class 4 of #22: two runs into one directory at once: the second is refused while the first
+/// holds the directory's lock, even with --force (before, both exited 0 and one run's results
+/// vanished); the first completes untouched.
+#[test]
+fn a_second_run_into_a_directory_in_use_is_refused() {
+    let out = scratch("locked");
+    let mut first = griffith_run(&out).spawn().unwrap();
+    wait_for(&out.join("history.csv"), &mut first);
+    let second = griffith_run(&out).arg("--force").output().unwrap();
+    let message = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(1), "{message}");
+    assert!(message.contains("another otm-var process is writing into this directory"), "{message}");
+    let resumed = resume(&out);
+    assert_eq!(resumed.status.code(), Some(1), "a resume is refused too");
+    assert!(first.wait().unwrap().success());
+    assert_eq!(summary(&out)["status"].as_str(), Some("completed"));
+}
+
+/// Class 4 of #22: a directory with only some of a run's entries (a run killed before its
+/// first table) is not overwritten without --force, and a `vtk` symbolic link is never
+/// written through, --force or not.
+#[test]
+fn partial_runs_and_symbolic_links_are_not_written_over() {
+    let out = scratch("partial");
+    std::fs::create_dir_all(out.join("vtk")).unwrap();
+    std::fs::write(out.join("bodies.csv"), "mine").unwrap();
+    let run = |extra: &[&str]| {
+        otm()
+            .arg("run")
+            .arg(case("bar-impact.toml"))
+            .args(["--quiet", "--set", "run.end_time=2e-7", "--out"])
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let r = run(&[]);
+    let message = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.code() == Some(1) && message.contains("refusing to overwrite"), "{message}");
+    assert_eq!(std::fs::read_to_string(out.join("bodies.csv")).unwrap(), "mine");
+    std::fs::remove_dir_all(&out).unwrap();
+    let elsewhere = scratch("partial-elsewhere");
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    std::fs::create_dir_all(&out).unwrap();
+    std::os::unix::fs::symlink(&elsewhere, out.join("vtk")).unwrap();
+    let r = run(&["--force"]);
+    let message = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.code() == Some(1) && message.contains("is a symbolic link"), "{message}");
+    assert_eq!(std::fs::read_dir(&elsewhere).unwrap().count(), 0, "nothing written through the link");
+}
+
+/// Class 4 of #22: a write that fails (a file-size limit standing in for a full disk) stops
+/// the run with the file named, leaves no temporary file behind, and the summary says so; a
+/// first checkpoint that cannot be written leaves a summary too. Before, `.*.tmpPID` files
+/// stayed and a failed checkpoint left no summary.
+#[test]
+fn failed_writes_leave_no_temporaries_and_a_summary() {
+    use std::os::unix::process::CommandExt;
+    let out = scratch("full");
+    let mut command = otm();
+    command
+        .arg("run")
+        .arg(case("elastic-vibration.toml"))
+        .args(["--quiet", "--set", "run.output_interval=1e-6", "--out"])
+        .arg(&out);
+    // SAFETY: async-signal-safe calls only, between fork and exec.
+    unsafe {
+        command.pre_exec(|| {
+            // Files beyond 40 kB cannot be written (EFBIG, like ENOSPC for one file), and the
+            // signal that would kill the process instead is ignored.
+            let limit = libc::rlimit { rlim_cur: 40_000, rlim_max: 40_000 };
+            libc::setrlimit(libc::RLIMIT_FSIZE, &limit);
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            Ok(())
+        });
+    }
+    let r = command.output().unwrap();
+    let message = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{message}");
+    assert!(message.contains("output failed at step") && message.contains("history.csv"), "{message}");
+    assert_eq!(temporaries(&out), Vec::<PathBuf>::new(), "temporary files left behind");
+    let status = summary(&out)["status"].as_str().unwrap().to_string();
+    assert!(status.starts_with("failed: output:") && status.contains("history.csv"), "{status}");
+
+    let out = scratch("no-checkpoint-dir");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("checkpoint"), "a file where the checkpoint directory goes").unwrap();
+    let r = griffith_run(&out).arg("--force").output().unwrap();
+    let message = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{message}");
+    assert!(message.contains("cannot write the checkpoint"), "{message}");
+    let status = summary(&out)["status"].as_str().unwrap().to_string();
+    assert!(status.starts_with("failed: output:") && status.contains("checkpoint"), "{status}");
+    assert_eq!(temporaries(&out), Vec::<PathBuf>::new());
+}
+
+/// Class 2 of #22: a second interrupt ends the process at once, whatever it is doing (status
+/// 130); the first one alone ends the run cleanly after its step (tested above). Before, a run
+/// stuck inside a step ignored SIGTERM until SIGKILL. What the abrupt end leaves (a temporary
+/// file) is removed by the next process in the directory.
+#[test]
+fn a_second_interrupt_ends_the_process_at_once() {
+    let out = scratch("twice");
+    // 50 000 material points: a step takes a good fraction of a second here.
+    let mut child = otm()
+        .arg("run")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ballistics/quarter-1.27mm.toml"))
+        .args(["--set", "bodies.plate.spacing=1.2e-4", "--quiet", "--out"])
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for(&out.join("history.csv"), &mut child);
+    let pid = child.id() as libc::pid_t;
+    // Two different signals: two of the same kind sent at once may merge into one pending
+    // signal. The first ends the run after its step; the second arrives well within it.
+    // SAFETY: signalling our own child.
+    unsafe {
+        libc::kill(pid, libc::SIGTERM);
+        libc::kill(pid, libc::SIGINT);
+    }
+    let start = Instant::now();
+    let r = child.wait_with_output().unwrap();
+    let message = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(130), "{message}");
+    assert!(message.contains("interrupted again: stopping at once"), "{message}");
+    assert!(start.elapsed() < Duration::from_secs(20), "took {:?}", start.elapsed());
+    // Stopped mid-write, a temporary file may be left (the targets are whole: renames are
+    // atomic); the next process to take the directory's lock removes it.
+    let _ = resume(&out);
+    assert_eq!(temporaries(&out), Vec::<PathBuf>::new(), "{message}");
+}

@@ -95,8 +95,72 @@ impl LoadedCase {
         Self::from_text(text, path.to_path_buf(), directory, level, overrides)
     }
 
-    /// Parse case text; `path` names it in errors.
+    /// Parse case text; `path` names it in errors. Every level of the case is checked too
+    /// (applied over the case, with the overrides), so a mistake inside `[levels.*]` is found
+    /// whichever level is asked for, or none, and named by its level and line.
     pub fn from_text(
+        text: String,
+        path: PathBuf,
+        directory: PathBuf,
+        level: Option<&str>,
+        overrides: &[Override],
+    ) -> Result<Self, CaseError> {
+        let base = Self::parse(text.clone(), path.clone(), directory.clone(), None, overrides)?;
+        for (name, table) in &base.case.levels {
+            Self::parse(text.clone(), path.clone(), directory.clone(), Some(name), overrides)
+                .map_err(|e| base.level_error(name, table, e))?;
+        }
+        match level {
+            None => Ok(base),
+            Some(level) => Self::parse(text, path, directory, Some(level), overrides),
+        }
+    }
+
+    /// An error of the case with level `name` applied, which the case alone does not have:
+    /// the level's doing, named by the level and the line of its override of that key (or of
+    /// the level).
+    fn level_error(&self, name: &str, table: &toml::Table, e: CaseError) -> CaseError {
+        if e.key.starts_with("levels.") {
+            return e;
+        }
+        let mut leaves = Vec::new();
+        flatten(table, String::new(), &mut leaves);
+        let last = |k: &str| k.rsplit(['.', ']']).next().unwrap_or_default().to_string();
+        let culprit = leaves.iter().find(|o| last(&o.path) == last(&e.key));
+        let level = [Segment::Key("levels".into()), Segment::Key(name.into())];
+        let line = culprit
+            .and_then(|o| {
+                let quoted = [level[0].clone(), level[1].clone(), Segment::Key(o.path.clone())];
+                let nested: Vec<Segment> =
+                    level.iter().cloned().chain(o.path.split('.').map(|k| Segment::Key(k.into()))).collect();
+                locate(&self.text, &quoted).or_else(|| locate(&self.text, &nested))
+            })
+            .or_else(|| locate(&self.text, &level));
+        CaseError {
+            file: e.file,
+            key: match culprit {
+                Some(o) => format!("levels.{name}.{}", o.path),
+                None => format!("levels.{name}"),
+            },
+            line,
+            reason: format!("with level `{name}`, key `{}`: {}", e.key, e.reason),
+        }
+    }
+
+    /// A case error at a dotted key path (`boundary[0].where`), with the line it stands on.
+    pub fn error_at(&self, key: &str, reason: String) -> CaseError {
+        let mut path = Vec::new();
+        for part in key.split('.') {
+            let mut pieces = part.split('[');
+            if let Some(k) = pieces.next().filter(|k| !k.is_empty()) {
+                path.push(Segment::Key(k.into()));
+            }
+            path.extend(pieces.filter_map(|i| i.trim_end_matches(']').parse().ok()).map(Segment::Index));
+        }
+        CaseError { file: self.path.display().to_string(), key: key.into(), line: locate(&self.text, &path), reason }
+    }
+
+    fn parse(
         text: String,
         path: PathBuf,
         directory: PathBuf,
@@ -226,15 +290,56 @@ impl Discretisation {
                 body.cells,
                 &loaded.directory,
             )
-            .map_err(|e| CaseError {
-                file: loaded.path.display().to_string(),
-                key: format!("bodies[{i}].geometry"),
-                line: None,
-                reason: format!("body `{}`: {e}", body.name),
-            })?;
+            .map_err(|e| loaded.error_at(&format!("bodies[{i}].geometry"), format!("body `{}`: {e}", body.name)))?;
             let density = loaded.case.materials[loaded.material_of(body)].density;
             d.push_body(&body.name, cloud, density);
         }
+        loaded.check_radii(&d)?;
         Ok(d)
+    }
+}
+
+impl LoadedCase {
+    /// Radii against the bodies: a contact radius or a fracture ball beyond the size of all
+    /// the bodies together describes nothing and makes every material point a neighbour of
+    /// every node or point (a run that never ends, or exhausts memory through the mirror
+    /// images of a slab); a contact radius beyond the max-ent support of the coarsest spacing
+    /// adds only nodes whose shape functions are below the cut-off.
+    fn check_radii(&self, d: &Discretisation) -> Result<(), CaseError> {
+        let (lo, hi) = d.node_position.iter().chain(&d.point_position).fold(
+            (nalgebra::Vector3::repeat(f64::INFINITY), nalgebra::Vector3::repeat(f64::NEG_INFINITY)),
+            |(lo, hi), x| (lo.inf(x), hi.sup(x)),
+        );
+        let size = (hi - lo).norm();
+        if !size.is_finite() {
+            return Ok(());
+        }
+        let coarsest = d.point_spacing.iter().map(|h| h.max()).fold(0.0, f64::max);
+        let support = crate::kinematics::shape_functions::scaled_neighbourhood_radius(
+            self.case.solver.gamma,
+            self.case.solver.lme_tolerance,
+        ) * coarsest;
+        let radius = self.case.contact.radius;
+        if radius > size.min(support) {
+            return Err(self.error_at(
+                "contact.radius",
+                format!(
+                    "{radius:e} m is beyond {} ({:.3e} m): nodes that far carry no weight in a material point's shape functions",
+                    if support < size { "the max-ent support of the coarsest spacing" } else { "the size of the bodies" },
+                    size.min(support)
+                ),
+            ));
+        }
+        if let Some(epsilon) =
+            self.case.fracture.epsilon.filter(|_| self.case.fracture.model == FractureModel::Eigenerosion)
+        {
+            if epsilon > size {
+                return Err(self.error_at(
+                    "fracture.epsilon",
+                    format!("{epsilon:e} m is beyond the size of the bodies ({size:.3e} m): the ball would hold every material point"),
+                ));
+            }
+        }
+        Ok(())
     }
 }

@@ -9,6 +9,9 @@ use crate::kinematics::discretisation::Geometry;
 /// beyond the hypervelocity range (about 10 km/s) where these material models still apply.
 pub const MAX_SPEED: f64 = 1e5;
 
+/// The shortest output or checkpoint interval, as a fraction of the end time.
+pub const MIN_INTERVAL_FRACTION: f64 = 1e-9;
+
 /// Every number of a geometry, for the finiteness check.
 fn geometry_numbers(g: &Geometry) -> Vec<f64> {
     match g {
@@ -29,6 +32,19 @@ impl Case {
     pub fn validate(&self) -> Result<(), Invalid> {
         positive(key(&["run", "end_time"]), self.run.end_time)?;
         positive(key(&["run", "output_interval"]), self.run.output_interval)?;
+        // Below a billionth of the run no interval can be kept: more frames than any run has
+        // steps, and, below the resolution of the time itself, a next output time that never
+        // moves on.
+        let resolution = self.run.end_time * MIN_INTERVAL_FRACTION;
+        if self.run.output_interval < resolution {
+            return Err((
+                key(&["run", "output_interval"]),
+                format!(
+                    "{:e} s is below the time resolution of the run ({MIN_INTERVAL_FRACTION:e} of run.end_time = {resolution:e} s)",
+                    self.run.output_interval
+                ),
+            ));
+        }
         if self.run.name.is_empty() || self.run.name.contains(['/', '\\']) {
             return Err((key(&["run", "name"]), "must be a non-empty name without path separators".into()));
         }
@@ -225,6 +241,15 @@ impl Case {
         }
         if let Some(c) = self.output.checkpoint_interval {
             positive(key(&["output", "checkpoint_interval"]), c)?;
+            if c < self.run.end_time * MIN_INTERVAL_FRACTION {
+                return Err((
+                    key(&["output", "checkpoint_interval"]),
+                    format!(
+                        "{c:e} s is below the time resolution of the run ({MIN_INTERVAL_FRACTION:e} of run.end_time = {:e} s)",
+                        self.run.end_time * MIN_INTERVAL_FRACTION
+                    ),
+                ));
+            }
         }
         if let Some(reach) = self.contact.reach {
             let support = crate::kinematics::shape_functions::scaled_neighbourhood_radius(

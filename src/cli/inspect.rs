@@ -25,7 +25,9 @@ pub fn parse_coordinates(text: &str, file: &str) -> Result<Vec<Vec<f64>>> {
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        if rows.is_empty() && i == 0 && line.starts_with(|c: char| c.is_alphabetic()) {
+        // A header names columns: some field is no number at all (`nan` and `inf` are numbers,
+        // refused below as not finite, not headers).
+        if rows.is_empty() && i == 0 && line.split(',').any(|w| w.trim().parse::<f64>().is_err()) {
             continue;
         }
         let row: Vec<f64> = line
@@ -65,8 +67,10 @@ pub fn shape_function_table(
     gamma: f64,
     tolerance: f64,
 ) -> Result<String> {
-    if !(spacing > 0.0 && spacing.is_finite()) {
-        bail!("--spacing must be positive, got {spacing}");
+    // beta = gamma / h^2 must be a normal number (1e155 squared overflows, and the functions
+    // then come out NaN).
+    if !(spacing > 0.0 && (gamma / (spacing * spacing)).is_normal() && (spacing * spacing).is_normal()) {
+        bail!("--spacing must be positive with gamma / spacing^2 a finite, non-zero number, got {spacing}");
     }
     if !(gamma > 0.0 && gamma.is_finite()) {
         bail!("--gamma must be positive, got {gamma}");
@@ -108,6 +112,17 @@ fn table<const D: usize>(
         let local: Vec<SVector<f64, D>> = near.iter().map(|&a| nodes[a]).collect();
         let (values, gradients, _) = shape_functions::evaluate_cold(&x, &local, spacing, &settings)
             .map_err(|e| anyhow::anyhow!("point {p} (line {} of the points file's data): {e}", p + 1))?;
+        if let Some(k) =
+            (0..near.len()).find(|&k| !(values[k].is_finite() && gradients[k].iter().all(|g| g.is_finite())))
+        {
+            bail!(
+                "point {p} (line {} of the points file's data): the shape function of node {} is not finite (value {}, gradient {:?}): the spacing {spacing:e} does not suit these coordinates",
+                p + 1,
+                near[k],
+                values[k],
+                gradients[k].as_slice()
+            );
+        }
         for (k, &a) in near.iter().enumerate() {
             if values[k] < NEGLIGIBLE {
                 continue;

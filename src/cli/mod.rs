@@ -21,6 +21,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Check(args) => {
             let loaded = args.load()?;
             let d = Discretisation::from_case(&loaded)?;
+            // The conditions select their nodes: one that selects none cannot run.
+            crate::physics::boundary::Constraints::from_case(&loaded, &d)?;
             print!("{}", inspect::discretisation_summary(&loaded, &d));
             println!("case {} is valid", args.case.display());
         }
@@ -80,9 +82,6 @@ pub fn main() -> std::process::ExitCode {
     }
 }
 
-/// Files by which an output directory is recognised as holding a run.
-const RUN_FILES: [&str; 4] = ["summary.toml", "history.csv", "run.pvd", crate::io::checkpoint::DIRECTORY];
-
 /// `otm-var run`: one simulation with progress, outputs and a clean end on Ctrl-C.
 pub fn run_case(args: &RunArgs) -> Result<()> {
     let mode = args.mode.map(|m| format!("{m:?}").to_lowercase());
@@ -92,8 +91,15 @@ pub fn run_case(args: &RunArgs) -> Result<()> {
         .clone()
         .or_else(|| loaded.case.output.directory.as_ref().map(PathBuf::from))
         .unwrap_or_else(|| PathBuf::from("out").join(&loaded.case.run.name));
+    // The lock first: two runs started at once into one directory must not both pass the
+    // check below and then write over each other.
+    let lock = crate::io::OutputLock::acquire(&directory)?;
     if !args.force {
-        if let Some(found) = RUN_FILES.iter().find(|f| directory.join(f).exists()) {
+        // Any entry a run writes marks the directory as holding one (a run killed before its
+        // first table leaves only some of them).
+        if let Some(found) =
+            crate::io::output::ENTRIES.iter().find(|f| std::fs::symlink_metadata(directory.join(f)).is_ok())
+        {
             anyhow::bail!(
                 "{}: holds the output of an earlier run ({found}); refusing to overwrite it: choose another --out, `otm-var resume {}`, or pass --force",
                 directory.display(),
@@ -109,19 +115,23 @@ pub fn run_case(args: &RunArgs) -> Result<()> {
         keep_going: args.keep_going,
     };
     let threads = args.threads.unwrap_or(loaded.case.solver.threads as usize);
-    session(&loaded, &directory, identity, None, threads, args.quiet)
+    session(&loaded, &directory, identity, None, threads, args.quiet, lock)
 }
 
 /// `otm-var resume`: rebuild the case the run was started from, restore the checkpoint's state
 /// and continue, appending to the run's outputs.
 pub fn resume_run(args: &ResumeArgs) -> Result<()> {
+    if !args.directory.is_dir() {
+        anyhow::bail!("{}: no such run directory", args.directory.display());
+    }
+    let lock = crate::io::OutputLock::acquire(&args.directory)?;
     let checkpoint = crate::io::checkpoint::read(&args.directory)?;
     let identity = checkpoint.identity.clone();
     let case =
         CaseArgs { case: identity.case.clone(), overrides: identity.overrides.clone(), level: identity.level.clone() };
     let loaded = case.load_in_mode(identity.mode.as_deref()).context("reloading the run's case")?;
     let threads = args.threads.unwrap_or(loaded.case.solver.threads as usize);
-    session(&loaded, &args.directory, identity, Some(checkpoint), threads, args.quiet)
+    session(&loaded, &args.directory, identity, Some(checkpoint), threads, args.quiet, lock)
 }
 
 /// One session of a run (fresh or resumed): thread pool, signal handling, progress, the run
@@ -133,6 +143,8 @@ fn session(
     resume: Option<crate::io::checkpoint::Checkpoint>,
     threads: usize,
     quiet: bool,
+    // Held to the end of the session.
+    _lock: crate::io::OutputLock,
 ) -> Result<()> {
     use crate::driver::{self, Outcome};
     use std::io::IsTerminal;
@@ -145,7 +157,15 @@ fn session(
         let flag = interrupt.clone();
         // A second handler cannot be installed in the same process (tests call this twice):
         // the first one already sets a flag we share.
-        let _ = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed));
+        // The first interrupt ends the run cleanly after its step (checkpoint, frame,
+        // summary); a second one ends the process at once, whatever it is doing (every file
+        // on disk is whole: all are written atomically).
+        let _ = ctrlc::set_handler(move || {
+            if flag.swap(true, Ordering::Relaxed) {
+                eprintln!("otm-var: interrupted again: stopping at once (the files on disk are complete, the last checkpoint is the one to resume)");
+                std::process::exit(130);
+            }
+        });
     }
     pool.install(|| -> Result<()> {
         let mut sim = crate::simulation::Simulation::new(loaded)?;
@@ -237,6 +257,12 @@ fn session(
                 sim.step,
                 sim.time,
                 directory.display(),
+                directory.display()
+            ),
+            Outcome::OutputFailed(e) => anyhow::bail!(
+                "output failed at step {}, t = {:.6e} s: {e} (the run stopped; the summary in {} says so)",
+                sim.step,
+                sim.time,
                 directory.display()
             ),
             Outcome::Failed(e) => anyhow::bail!(

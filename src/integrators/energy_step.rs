@@ -61,7 +61,9 @@ pub fn solve<K, E>(
         |h: f64, defect: f64, root_found: bool, evaluations: usize| EnergyStep { h, defect, root_found, evaluations };
 
     // Secant from the previous step: one or two evaluations in the common case.
-    let h0 = start.clamp(lo, hi);
+    // Not `clamp`: it panics on a NaN or inverted range, and a non-finite step is reported by
+    // the kernel it is given to.
+    let h0 = start.max(lo).min(hi);
     let (g0, k0) = eval(h0, &mut samples)?;
     if g0.abs() <= tolerance {
         return Ok((done(h0, g0, true, samples.len()), k0));

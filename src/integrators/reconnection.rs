@@ -25,7 +25,7 @@ impl Simulation {
     /// Reconnect when due: every `reconnect_every` steps (never with 0: frozen shape
     /// functions, total Lagrangian).
     pub fn reconnection_due(&self) -> bool {
-        self.settings.reconnect_every > 0 && self.step % self.settings.reconnect_every == 0
+        self.settings.reconnect_every > 0 && self.step.is_multiple_of(self.settings.reconnect_every)
     }
 
     /// The reconnection stage: shape functions of the current configuration (`r = k`),

@@ -7,6 +7,10 @@
 //! (the shape functions in particular are stored: re-evaluating them from the warm-start
 //! multipliers would differ in the last bits). The format is postcard (serde); `FORMAT`
 //! changes whenever the layout does.
+//!
+//! The file is `OTMVARCK`, the format (u32), the payload's length (u64) and its CRC-32 (u32),
+//! then the payload: a flipped bit, a truncation or trailing bytes are refused by name before
+//! anything is decoded, instead of resuming from a state that is not the run's.
 
 use super::write_atomic;
 use crate::action::interpolation::ShapeFunctions;
@@ -18,11 +22,13 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Layout version of `state.bin`.
-pub const FORMAT: u32 = 6;
+pub const FORMAT: u32 = 7;
 /// The checkpoint directory inside a run's output directory.
 pub const DIRECTORY: &str = "checkpoint";
 const FILE: &str = "state.bin";
 const MAGIC: &[u8; 8] = b"OTMVARCK";
+/// Magic, format, payload length, payload CRC-32.
+const HEADER: usize = 8 + 4 + 8 + 4;
 
 /// How the run was started: enough to rebuild everything that is not state (materials,
 /// settings, boundary conditions) from the case.
@@ -142,23 +148,53 @@ pub fn path(directory: &Path) -> PathBuf {
 
 /// Write atomically; the previous checkpoint is replaced only once this one is on disk.
 pub fn write(directory: &Path, checkpoint: &Checkpoint) -> Result<()> {
-    let mut bytes = MAGIC.to_vec();
+    let payload = postcard::to_stdvec(checkpoint).context("serialising the checkpoint")?;
+    let mut bytes = Vec::with_capacity(HEADER + payload.len());
+    bytes.extend_from_slice(MAGIC);
     bytes.extend_from_slice(&FORMAT.to_le_bytes());
-    bytes.extend(postcard::to_stdvec(checkpoint).context("serialising the checkpoint")?);
+    bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    bytes.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+    bytes.extend(payload);
     let file = path(directory);
     write_atomic(&file, &bytes).with_context(|| format!("{}: cannot write the checkpoint", file.display()))
 }
 
-/// Read the checkpoint of an output directory.
+/// Read the checkpoint of an output directory, refusing one that is not whole.
 pub fn read(directory: &Path) -> Result<Checkpoint> {
     let file = path(directory);
     let bytes = std::fs::read(&file).with_context(|| format!("{}: no checkpoint to resume from", file.display()))?;
+    decode(&bytes).with_context(|| format!("{}: refusing to resume from it", file.display()))
+}
+
+/// The checkpoint in `bytes` (a whole file).
+fn decode(bytes: &[u8]) -> Result<Checkpoint> {
     if bytes.len() < 12 || &bytes[..8] != MAGIC {
-        bail!("{}: not an otm-var checkpoint", file.display());
+        bail!("not an otm-var checkpoint");
     }
     let format = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
     if format != FORMAT {
-        bail!("{}: checkpoint format {format}, this otm-var reads format {FORMAT}", file.display());
+        bail!("checkpoint format {format}, this otm-var reads format {FORMAT}");
     }
-    postcard::from_bytes(&bytes[12..]).with_context(|| format!("{}: corrupt checkpoint", file.display()))
+    if bytes.len() < HEADER {
+        bail!("damaged checkpoint: {} bytes, shorter than its header", bytes.len());
+    }
+    let length = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes"));
+    let checksum = u32::from_le_bytes(bytes[20..24].try_into().expect("4 bytes"));
+    let payload = &bytes[HEADER..];
+    if payload.len() as u64 != length {
+        bail!(
+            "damaged checkpoint: {} bytes of state where the header says {length} ({})",
+            payload.len(),
+            if (payload.len() as u64) < length { "truncated" } else { "trailing bytes" }
+        );
+    }
+    let found = crc32fast::hash(payload);
+    if found != checksum {
+        bail!("damaged checkpoint: checksum {found:08x} where the header says {checksum:08x}");
+    }
+    let (checkpoint, rest) = postcard::take_from_bytes(payload).context("damaged checkpoint: undecodable state")?;
+    if !rest.is_empty() {
+        bail!("damaged checkpoint: {} bytes after the state", rest.len());
+    }
+    Ok(checkpoint)
 }

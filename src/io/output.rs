@@ -15,6 +15,25 @@ use std::path::{Path, PathBuf};
 pub const HISTORY_HEADER: &str = "step,time,dt,kinetic_energy,internal_energy,dissipated_energy,external_work,total_energy,momentum_x,momentum_y,momentum_z,angular_momentum_x,angular_momentum_y,angular_momentum_z,newton_iterations,energy_defect,limiting_point,lme_iterations,projection_iterations,failures,contact_fallbacks,mass_scaled_nodes,discrete_energy,plastic_work,erosion_energy,heating_energy,contact_energy,transfer_energy,mass_scaling_energy,wall_work";
 pub const BODIES_HEADER: &str = "time,body,mass,com_x,com_y,com_z,velocity_x,velocity_y,velocity_z,failed_points";
 
+/// The entries of an output directory a run writes into, files or directories.
+pub const ENTRIES: [&str; 6] =
+    ["summary.toml", "history.csv", "bodies.csv", "run.pvd", "vtk", crate::io::checkpoint::DIRECTORY];
+
+/// Refuse an output directory whose entries are symbolic links: frames or checkpoints written
+/// through one would land outside the run's directory (and overwrite whatever is there).
+fn refuse_links(directory: &Path) -> Result<()> {
+    for entry in ENTRIES {
+        let path = directory.join(entry);
+        if std::fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_symlink()) {
+            anyhow::bail!(
+                "{}: is a symbolic link; otm-var writes a run only into its own directory (remove the link, or choose another --out)",
+                path.display()
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Writes one run's output directory.
 pub struct OutputWriter {
     pub directory: PathBuf,
@@ -29,6 +48,7 @@ pub struct OutputWriter {
 impl OutputWriter {
     /// Prepare `directory` (created if needed) for the requested VTK `fields`.
     pub fn new(directory: &Path, fields: &[String]) -> Result<Self> {
+        refuse_links(directory)?;
         std::fs::create_dir_all(directory.join("vtk"))
             .with_context(|| format!("{}: cannot create the output directory", directory.display()))?;
         Ok(Self {
@@ -66,6 +86,7 @@ impl OutputWriter {
             }
             Ok(std::iter::once(header).chain(kept).map(|l| format!("{l}\n")).collect())
         };
+        refuse_links(directory)?;
         Ok(Self {
             directory: directory.to_path_buf(),
             fields: fields.to_vec(),

@@ -57,17 +57,15 @@ impl Constraints {
                 let centroid = nodes.iter().sum::<Vector3<f64>>() / nodes.len() as f64;
                 let normal = if (centroid - point).dot(&normal) >= 0.0 { normal } else { -normal };
                 if let Some(k) = nodes.iter().position(|x| (x - point).dot(&normal) < -tolerance) {
-                    return Err(CaseError {
-                        file: loaded.path.display().to_string(),
-                        key: format!("boundary[{i}].where"),
-                        line: None,
-                        reason: format!(
+                    return Err(loaded.error_at(
+                        &format!("boundary[{i}].where"),
+                        format!(
                             "body `{}` crosses its rigid wall at the start (node {} is {:.3e} m beyond the plane)",
                             bc.body,
                             k,
                             -(nodes[k] - point).dot(&normal)
                         ),
-                    });
+                    ));
                 }
                 c.walls.push(RigidWall { point, normal, nodes: body.nodes.clone(), tolerance });
                 continue;
@@ -93,12 +91,10 @@ impl Constraints {
                 }
             }
             if c.node.len() == before {
-                return Err(CaseError {
-                    file: loaded.path.display().to_string(),
-                    key: format!("boundary[{i}].where"),
-                    line: None,
-                    reason: format!("selects no node of body `{}` (tolerance {tolerance:.3e} m)", bc.body),
-                });
+                return Err(loaded.error_at(
+                    &format!("boundary[{i}].where"),
+                    format!("selects no node of body `{}` (tolerance {tolerance:.3e} m)", bc.body),
+                ));
             }
         }
         Ok(c)

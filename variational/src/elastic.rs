@@ -1,6 +1,7 @@
 //! Hyperelastic models: Hencky (quadratic in the logarithmic strain) and compressible
 //! neo-Hookean. Neither dissipates, so the incremental energy is the strain energy.
 
+use crate::admissible::{check_tangent, check_update_input, check_update_output};
 use crate::error::require_positive;
 use crate::kinematics::{from_principal, jacobian, log_principal_stretches};
 use crate::{InternalState, Material, MaterialError, Tangent, Update};
@@ -82,13 +83,14 @@ impl Material for Hencky {
         self.density
     }
 
-    fn update(&self, f: &Matrix3<f64>, state: &InternalState, _step: f64) -> Result<Update, MaterialError> {
+    fn update(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<Update, MaterialError> {
+        check_update_input(f, state, step)?;
         let j = jacobian(f)?;
         let (e, n) = log_principal_stretches(f);
         let (tau, energy) = self.principal_kirchhoff(&e);
         let kirchhoff = from_principal(&tau, &n);
         let f_inv_t = f.try_inverse().ok_or(MaterialError::Inadmissible { determinant: j })?.transpose();
-        Ok(Update {
+        check_update_output(Update {
             first_piola: kirchhoff * f_inv_t,
             cauchy: kirchhoff / j,
             state: *state,
@@ -128,7 +130,8 @@ impl Material for NeoHookean {
         self.density
     }
 
-    fn update(&self, f: &Matrix3<f64>, state: &InternalState, _step: f64) -> Result<Update, MaterialError> {
+    fn update(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<Update, MaterialError> {
+        check_update_input(f, state, step)?;
         let j = jacobian(f)?;
         let mu = self.moduli.shear;
         let lambda = self.moduli.lame();
@@ -141,7 +144,7 @@ impl Material for NeoHookean {
         // The tangent's dilatational modulus grows as lambda + 2 (mu - lambda ln J) / J^2 ... use
         // the larger of the reference and current estimates so the stable step stays safe.
         let current = (lambda + 2.0 * (mu - lambda * ln_j).max(mu)) / j;
-        Ok(Update {
+        check_update_output(Update {
             cauchy: first_piola * f.transpose() / j,
             first_piola,
             state: *state,
@@ -160,7 +163,8 @@ impl Material for NeoHookean {
     }
 
     /// `dP_iJ/dF_kL = mu d_ik d_JL + (mu - lambda ln J) F^-1_Jk F^-1_Li + lambda F^-1_Ji F^-1_Lk`.
-    fn tangent(&self, f: &Matrix3<f64>, _state: &InternalState, _step: f64) -> Result<Tangent, MaterialError> {
+    fn tangent(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<Tangent, MaterialError> {
+        check_update_input(f, state, step)?;
         let j = jacobian(f)?;
         let fi = f.try_inverse().ok_or(MaterialError::Inadmissible { determinant: j })?;
         let (mu, lambda) = (self.moduli.shear, self.moduli.lame());
@@ -171,7 +175,7 @@ impl Material for NeoHookean {
             t[(i + 3 * jj, k + 3 * l)] =
                 delta + (mu - lambda * ln_j) * fi[(jj, k)] * fi[(l, i)] + lambda * fi[(jj, i)] * fi[(l, k)];
         }
-        Ok(t)
+        check_tangent(t)
     }
 }
 

@@ -9,6 +9,9 @@ pub enum MaterialError {
     /// The deformation gradient is not admissible (det F <= 0 or non-finite).
     #[error("inadmissible deformation gradient: det F = {determinant}")]
     Inadmissible { determinant: f64 },
+    /// A non-finite number in or out of an update (the state it was given, or an overflow).
+    #[error("non-finite {what}: {value}")]
+    NonFinite { what: &'static str, value: f64 },
     /// The local convex problem did not converge.
     #[error("constitutive update did not converge: {reason}")]
     NotConverged { reason: String },

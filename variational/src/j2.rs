@@ -20,6 +20,7 @@
 //! Heating is staggered: the mechanical update runs at the temperature of `t_k`, then
 //! `rho c dT = beta D` with `D` the work dissipated over the step.
 
+use crate::admissible::{check_update_input, check_update_output};
 use crate::eos::MieGruneisen;
 use crate::error::require_positive;
 use crate::kinematics::{from_principal, jacobian};
@@ -287,6 +288,10 @@ impl J2Thermoviscoplastic {
 
     /// [`Self::radial_return`] with the step's flow law already built.
     fn radial_return_with(&self, law: &FlowLaw, trial: f64, shear: f64) -> Result<Return, MaterialError> {
+        if !(trial.is_finite() && shear.is_finite()) {
+            // An absurd (finite) deformation overflows the trial strain or stress.
+            return Err(MaterialError::NonFinite { what: "trial equivalent stress", value: trial });
+        }
         let plastic_strain = law.plastic_strain;
         let yield_now = law.hardening(0.0);
         if trial <= yield_now || shear <= 0.0 {
@@ -343,6 +348,11 @@ impl J2Thermoviscoplastic {
         step: f64,
         tangent_out: Option<&mut crate::Tangent>,
     ) -> Result<Update, MaterialError> {
+        check_update_input(f, state, step)?;
+        if step <= 0.0 {
+            // The flow law is a law of the rate d/h.
+            return Err(MaterialError::NonFinite { what: "plastic strain rate (time step 0)", value: step });
+        }
         let j = jacobian(f)?;
         let temperature = state.temperature;
         let (shear, bulk) = self.moduli(temperature);
@@ -444,6 +454,9 @@ impl J2Thermoviscoplastic {
             // Written in place: the 9x9 tangent is 648 bytes, and moving it through the
             // returns cost a tenth of the update.
             self.tangent_from(f, &(fp_inv * fp_inv.transpose()), &principal, &kirchhoff, &f_inv_t, shear, kappa, out);
+            if let Some(&value) = out.iter().find(|x| !x.is_finite()) {
+                return Err(MaterialError::NonFinite { what: "consistent tangent", value });
+            }
         }
         let update = Update {
             first_piola: kirchhoff * f_inv_t,
@@ -457,7 +470,7 @@ impl J2Thermoviscoplastic {
             plastic_power: dissipated / step,
             wave_speed: (p_wave.max(f64::MIN_POSITIVE) / (self.p.density / j)).sqrt(),
         };
-        Ok(update)
+        check_update_output(update)
     }
 
     /// The consistent tangent from the principal quantities of an update.

@@ -11,6 +11,7 @@
 // `!(x > y)` is how NaN is rejected along with out-of-range values: keep it.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod admissible;
 pub mod conic;
 pub mod elastic;
 pub mod eos;
@@ -132,7 +133,10 @@ pub trait Material: Send + Sync + std::fmt::Debug {
                 / (2.0 * eps);
             tangent.column_mut(column).copy_from_slice(dp.as_slice());
         }
-        Ok(tangent)
+        match tangent.iter().find(|x| !x.is_finite()) {
+            Some(&value) => Err(MaterialError::NonFinite { what: "consistent tangent", value }),
+            None => Ok(tangent),
+        }
     }
 
     /// Update and tangent together, the tangent written into `tangent` (a 9x9 matrix is

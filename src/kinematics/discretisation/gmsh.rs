@@ -55,14 +55,33 @@ fn header<T: Copy>(values: &[T], count: usize, lines: &Lines, what: &str) -> Res
     Ok(values[..count].to_vec())
 }
 
-/// Read a tetrahedral mesh from `path`.
+/// The largest mesh file read: far above the text of [`super::MAX_CELLS`] tetrahedra with
+/// their nodes (about 60 bytes a tetrahedron and 60 a node, in MSH 4.1 ASCII).
+pub const MAX_MESH_BYTES: u64 = 200 * super::MAX_CELLS as u64;
+
+/// Read a tetrahedral mesh from `path`: a regular file (a device or a pipe may never end) of
+/// at most [`MAX_MESH_BYTES`], read with that bound (a file that grows while read is cut off
+/// and refused).
 pub fn read_tetrahedra(path: &Path) -> Result<Cloud, DiscretisationError> {
+    use std::io::Read;
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| DiscretisationError::File {
-        file: file.clone(),
-        line: 0,
-        reason: format!("cannot read: {e}"),
-    })?;
+    let error = |reason: String| DiscretisationError::File { file: file.clone(), line: 0, reason };
+    let metadata = std::fs::metadata(path).map_err(|e| error(format!("cannot read: {e}")))?;
+    if !metadata.is_file() {
+        return Err(error("not a regular file (a device, pipe or directory is not read as a mesh)".into()));
+    }
+    let too_large = |size: u64| error(format!("{size} bytes, larger than any mesh read here ({MAX_MESH_BYTES} bytes)"));
+    if metadata.len() > MAX_MESH_BYTES {
+        return Err(too_large(metadata.len()));
+    }
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(MAX_MESH_BYTES + 1).read_to_end(&mut bytes))
+        .map_err(|e| error(format!("cannot read: {e}")))?;
+    if bytes.len() as u64 > MAX_MESH_BYTES {
+        return Err(too_large(bytes.len() as u64));
+    }
+    let text = String::from_utf8(bytes).map_err(|e| error(format!("not text (MSH 4.1 ASCII): {e}")))?;
     parse(&text, &file)
 }
 
