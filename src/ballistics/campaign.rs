@@ -107,6 +107,30 @@ pub struct RunSpec {
     pub directory: PathBuf,
 }
 
+impl RunSpec {
+    /// As a task of a Slurm round.
+    pub fn task(&self) -> super::slurm::TaskRun {
+        super::slurm::TaskRun {
+            case: self.case.clone(),
+            level: self.level.clone(),
+            overrides: self.overrides.clone(),
+            impact_speed: self.impact_speed,
+            directory: self.directory.clone(),
+        }
+    }
+
+    /// The run of a Slurm task.
+    pub fn of_task(t: &super::slurm::TaskRun) -> Self {
+        Self {
+            case: t.case.clone(),
+            level: t.level.clone(),
+            overrides: t.overrides.clone(),
+            impact_speed: t.impact_speed,
+            directory: t.directory.clone(),
+        }
+    }
+}
+
 /// Options shared by the campaign commands.
 #[derive(Clone, Debug)]
 pub struct Launcher {
@@ -116,12 +140,17 @@ pub struct Launcher {
     pub threads_per_job: usize,
     pub keep_going: bool,
     pub quiet: bool,
+    /// Rounds as Slurm array jobs instead of local child processes.
+    pub slurm: Option<super::slurm::SlurmOptions>,
 }
 
 impl Launcher {
     /// Run `specs` (at most `jobs` at a time), skipping finished runs and resuming interrupted
     /// ones; returns each run's record in the order given.
     pub fn run_all(&self, specs: &[RunSpec]) -> Result<Vec<RunRecord>> {
+        if let Some(slurm) = &self.slurm {
+            return self.run_all_on_slurm(slurm, specs);
+        }
         use std::sync::Mutex;
         let next = Mutex::new(0usize);
         let failures: Mutex<Vec<String>> = Mutex::new(Vec::new());
@@ -148,8 +177,27 @@ impl Launcher {
         specs.iter().map(read_record).collect()
     }
 
-    /// Run one spec unless its directory already holds a finished run.
-    fn run_one(&self, spec: &RunSpec) -> Result<()> {
+    /// The round as one Slurm array job: every run not finished yet is a task (an interrupted
+    /// one is resumed by its task); then every record, or the runs that did not finish.
+    fn run_all_on_slurm(&self, slurm: &super::slurm::SlurmOptions, specs: &[RunSpec]) -> Result<Vec<RunRecord>> {
+        use super::slurm::{check_round, run_round, Round};
+        let unfinished: Vec<&RunSpec> = specs.iter().filter(|s| !finished(s)).collect();
+        if !unfinished.is_empty() {
+            let round = Round {
+                program: self.program.clone(),
+                threads: self.threads_per_job,
+                keep_going: self.keep_going,
+                runs: unfinished.iter().map(|s| s.task()).collect(),
+            };
+            run_round(slurm, round)?;
+            check_round(&slurm.campaign, &specs.iter().map(|s| s.directory.clone()).collect::<Vec<_>>())?;
+        }
+        specs.iter().map(read_record).collect()
+    }
+
+    /// Run one spec unless its directory already holds a finished run (an interrupted one is
+    /// resumed): what a local job and a Slurm task both do.
+    pub fn run_one(&self, spec: &RunSpec) -> Result<()> {
         let summary = spec.directory.join("summary.toml");
         let mut command = std::process::Command::new(&self.program);
         if summary.exists() {
@@ -159,6 +207,9 @@ impl Launcher {
                     eprintln!("otm-var: {} done ({status}), not redone", spec.directory.display());
                 }
                 return Ok(());
+            }
+            if !self.quiet {
+                eprintln!("otm-var: resuming {} from its checkpoint", spec.directory.display());
             }
             command.arg("resume").arg(&spec.directory);
         } else {
@@ -195,6 +246,12 @@ impl Launcher {
 fn read_summary(path: &Path) -> Result<toml::Table> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
     text.parse::<toml::Table>().with_context(|| format!("{}: not a summary", path.display()))
+}
+
+/// Whether a spec's directory holds a finished run (a summary that is not `interrupted`).
+fn finished(spec: &RunSpec) -> bool {
+    let summary = spec.directory.join("summary.toml");
+    summary.exists() && status_of(&summary).is_ok_and(|s| s != "interrupted")
 }
 
 fn status_of(summary: &Path) -> Result<String> {
@@ -277,28 +334,83 @@ impl Bracket {
     }
 }
 
-/// Bisection on perforation over `[lo, hi]` until the bracket is narrower than `tolerance`:
-/// `lo` must not perforate and `hi` must. `perforates` runs (or looks up) one impact.
-pub fn bisect(lo: f64, hi: f64, tolerance: f64, mut perforates: impl FnMut(f64) -> Result<bool>) -> Result<Bracket> {
-    if !(tolerance > 0.0) {
-        bail!("--tolerance must be positive");
+/// Bisection on perforation over `[lo, hi]` until the bracket is narrower than `tolerance`,
+/// one impact at a time: `lo` must not perforate and `hi` must. As a state, so that the
+/// bisections of several thicknesses advance together, one round of runs per step (a Slurm
+/// array, or the local jobs).
+#[derive(Clone, Debug)]
+pub struct Bisection {
+    lo: f64,
+    hi: f64,
+    tolerance: f64,
+    phase: Phase,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Phase {
+    Low,
+    High,
+    Narrowing(Bracket),
+}
+
+impl Bisection {
+    pub fn new(lo: f64, hi: f64, tolerance: f64) -> Result<Self> {
+        if !(tolerance > 0.0) {
+            bail!("--tolerance must be positive");
+        }
+        Ok(Self { lo, hi, tolerance, phase: Phase::Low })
     }
-    if perforates(lo)? {
-        bail!("the low end {lo} m/s already perforates: the ballistic limit is below the range");
-    }
-    if !perforates(hi)? {
-        bail!("the high end {hi} m/s does not perforate: the ballistic limit is above the range");
-    }
-    let mut b = Bracket { not_perforating: lo, perforating: hi };
-    while b.perforating - b.not_perforating > tolerance {
-        let mid = b.limit();
-        if perforates(mid)? {
-            b.perforating = mid;
-        } else {
-            b.not_perforating = mid;
+
+    /// The impact speed to run next; `None` once the bracket is narrow enough.
+    pub fn next_speed(&self) -> Option<f64> {
+        match self.phase {
+            Phase::Low => Some(self.lo),
+            Phase::High => Some(self.hi),
+            Phase::Narrowing(b) if b.perforating - b.not_perforating > self.tolerance => Some(b.limit()),
+            Phase::Narrowing(_) => None,
         }
     }
-    Ok(b)
+
+    /// Record whether the run at [`Self::next_speed`] perforated.
+    pub fn observe(&mut self, perforated: bool) -> Result<()> {
+        self.phase = match self.phase {
+            Phase::Low if perforated => {
+                bail!("the low end {} m/s already perforates: the ballistic limit is below the range", self.lo)
+            }
+            Phase::Low => Phase::High,
+            Phase::High if !perforated => {
+                bail!("the high end {} m/s does not perforate: the ballistic limit is above the range", self.hi)
+            }
+            Phase::High => Phase::Narrowing(Bracket { not_perforating: self.lo, perforating: self.hi }),
+            Phase::Narrowing(mut b) => {
+                let mid = b.limit();
+                if perforated {
+                    b.perforating = mid;
+                } else {
+                    b.not_perforating = mid;
+                }
+                Phase::Narrowing(b)
+            }
+        };
+        Ok(())
+    }
+
+    /// The bracket, once the ends are confirmed.
+    pub fn bracket(&self) -> Option<Bracket> {
+        match self.phase {
+            Phase::Narrowing(b) => Some(b),
+            _ => None,
+        }
+    }
+}
+
+/// [`Bisection`] to the end with `perforates` running (or looking up) one impact at a time.
+pub fn bisect(lo: f64, hi: f64, tolerance: f64, mut perforates: impl FnMut(f64) -> Result<bool>) -> Result<Bracket> {
+    let mut b = Bisection::new(lo, hi, tolerance)?;
+    while let Some(v) = b.next_speed() {
+        b.observe(perforates(v)?)?;
+    }
+    Ok(b.bracket().expect("both ends observed"))
 }
 
 /// Least-squares fit of `v_r - v_inf = C N^alpha` (METHOD 7): for each `alpha` the best

@@ -3,7 +3,7 @@
 
 use crate::case::{LoadedCase, Override};
 use anyhow::Result;
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
@@ -116,6 +116,9 @@ pub enum Command {
     BallisticLimit(LimitArgs),
     /// Residual velocity at several resolution levels and the fit v_r - v_inf = C N^alpha.
     Convergence(ConvergenceArgs),
+    /// Campaign bookkeeping: `campaign status DIR`.
+    #[command(subcommand)]
+    Campaign(CampaignCommand),
     /// Fits of campaign results.
     #[command(subcommand)]
     Fit(Fit),
@@ -152,6 +155,53 @@ pub struct CampaignArgs {
     /// No progress lines.
     #[arg(long)]
     pub quiet: bool,
+    /// Where the runs execute: `local` (child processes, --jobs at a time) or `slurm` (one
+    /// `sbatch --array` job per round: the sweep is one round, the bisection one per step).
+    #[arg(long, value_enum, default_value_t = SchedulerArg::Local)]
+    pub scheduler: SchedulerArg,
+    /// Slurm partition of the tasks.
+    #[arg(long)]
+    pub slurm_partition: Option<String>,
+    /// Slurm time limit of each task (`MINUTES`, `HH:MM:SS`, `D-HH`, ...).
+    #[arg(long)]
+    pub slurm_time: Option<String>,
+    /// CPUs per Slurm task (default: --threads, or 1); each run uses that many threads.
+    #[arg(long)]
+    pub cpus_per_task: Option<usize>,
+    /// A further `sbatch` option, passed through as given (repeatable):
+    /// `--sbatch-option=--account=abc`.
+    #[arg(long = "sbatch-option", value_name = "OPTION", allow_hyphen_values = true)]
+    pub sbatch_options: Vec<String>,
+    /// Slurm: submit the round and exit without waiting (`otm-var campaign status DIR` then
+    /// says where it stands; the same command again collects it or continues).
+    #[arg(long)]
+    pub detach: bool,
+}
+
+/// Where a campaign's runs execute.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
+pub enum SchedulerArg {
+    Local,
+    Slurm,
+}
+
+/// `otm-var campaign ...`.
+#[derive(Subcommand, Debug)]
+pub enum CampaignCommand {
+    /// Where every run of a campaign stands: done, running, pending, failed (with its Slurm
+    /// log), interrupted.
+    Status {
+        /// The campaign's output directory.
+        directory: PathBuf,
+    },
+    /// One task of a Slurm round (run by the batch script, not by hand).
+    #[command(hide = true)]
+    Task {
+        /// The round's `round-K.toml`.
+        round: PathBuf,
+        /// The array task index.
+        index: usize,
+    },
 }
 
 /// Options of `otm-var sweep`.

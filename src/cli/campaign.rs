@@ -2,8 +2,9 @@
 //! `fit recht-ipson`, `plot`): runs through [`crate::ballistics::campaign::Launcher`], tables and figures.
 //! Impact speeds are applied as `bodies.projectile.velocity = [0, 0, -V]` (CASE_FORMAT.md).
 
-use super::args::{CampaignArgs, ConvergenceArgs, LimitArgs, SweepArgs};
+use super::args::{CampaignArgs, ConvergenceArgs, LimitArgs, SchedulerArg, SweepArgs};
 use crate::ballistics::campaign::{self, Launcher, RunRecord, RunSpec};
+use crate::ballistics::slurm::SlurmOptions;
 use crate::io::plots::{Draw, Figure, Series};
 use anyhow::{bail, Context, Result};
 use std::collections::BTreeMap;
@@ -26,12 +27,33 @@ fn setup(args: &CampaignArgs, command: &str) -> Result<(PathBuf, Launcher)> {
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let jobs = args.jobs.max(1);
+    let slurm = args.scheduler == SchedulerArg::Slurm;
+    if !slurm
+        && (args.detach
+            || args.slurm_partition.is_some()
+            || args.slurm_time.is_some()
+            || args.cpus_per_task.is_some()
+            || !args.sbatch_options.is_empty())
+    {
+        bail!("--detach, --slurm-partition, --slurm-time, --cpus-per-task and --sbatch-option need --scheduler slurm");
+    }
+    let cpus_per_task = args.cpus_per_task.or(args.threads).unwrap_or(1);
+    let threads_per_job = if slurm { cpus_per_task } else { args.threads.unwrap_or((cores / jobs).max(1)) };
     let launcher = Launcher {
         program: std::env::current_exe().context("locating the otm-var binary")?,
         jobs,
-        threads_per_job: args.threads.unwrap_or((cores / jobs).max(1)),
+        threads_per_job,
         keep_going: args.keep_going,
         quiet: args.quiet,
+        slurm: slurm.then(|| SlurmOptions {
+            campaign: out.clone(),
+            partition: args.slurm_partition.clone(),
+            time: args.slurm_time.clone(),
+            cpus_per_task,
+            extra: args.sbatch_options.clone(),
+            detach: args.detach,
+            quiet: args.quiet,
+        }),
     };
     Ok((out, launcher))
 }
@@ -174,35 +196,47 @@ pub fn ballistic_limit(args: &LimitArgs) -> Result<()> {
     let (out, launcher) = setup(&args.campaign, "ballistic-limit")?;
     let (lo, hi) = campaign::parse_range(&args.range)?;
     let cases = cases(&args.campaign.case, &args.thicknesses)?;
-    // Thicknesses in parallel (up to --jobs), each bisection sequential with its runs' threads.
-    let per = Launcher { jobs: 1, ..launcher.clone() };
-    let results: Vec<Result<(f64, campaign::Bracket, usize)>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = cases
-            .chunks(cases.len().div_ceil(launcher.jobs.max(1)))
-            .map(|chunk| {
-                let (per, out) = (&per, &out);
-                scope.spawn(move || {
-                    chunk
-                        .iter()
-                        .map(|case| {
-                            let mut runs = 0;
-                            let bracket = campaign::bisect(lo, hi, args.tolerance, |v| {
-                                runs += 1;
-                                let dir = out.join(stem(case)).join(campaign::speed_label(v));
-                                let record = per.run_all(&[spec(&args.campaign, case, v, dir, None)])?.remove(0);
-                                if record.status.starts_with("failed") {
-                                    bail!("{}: the run failed ({})", record.directory, record.status);
-                                }
-                                Ok(record.perforated)
-                            })?;
-                            Ok((campaign::thickness_of(case).unwrap_or(f64::NAN), bracket, runs))
-                        })
-                        .collect::<Vec<_>>()
-                })
+    // The bisections of all thicknesses advance together: each round runs the next speed of
+    // every unfinished one (up to --jobs at a time locally, one array job on Slurm).
+    let mut bisections: Vec<(f64, campaign::Bisection, usize, Option<anyhow::Error>)> = cases
+        .iter()
+        .map(|case| {
+            let h = campaign::thickness_of(case).unwrap_or(f64::NAN);
+            campaign::Bisection::new(lo, hi, args.tolerance).map(|b| (h, b, 0, None))
+        })
+        .collect::<Result<_>>()?;
+    loop {
+        let active: Vec<usize> =
+            (0..cases.len()).filter(|&i| bisections[i].3.is_none() && bisections[i].1.next_speed().is_some()).collect();
+        if active.is_empty() {
+            break;
+        }
+        let specs: Vec<RunSpec> = active
+            .iter()
+            .map(|&i| {
+                let v = bisections[i].1.next_speed().expect("active");
+                let dir = out.join(stem(&cases[i])).join(campaign::speed_label(v));
+                spec(&args.campaign, &cases[i], v, dir, None)
             })
             .collect();
-        handles.into_iter().flat_map(|h| h.join().expect("a bisection thread panicked")).collect()
-    });
+        let records = launcher.run_all(&specs)?;
+        for (&i, record) in active.iter().zip(records) {
+            let (_, bisection, runs, error) = &mut bisections[i];
+            *runs += 1;
+            if record.status.starts_with("failed") {
+                *error = Some(anyhow::anyhow!("{}: the run failed ({})", record.directory, record.status));
+            } else if let Err(e) = bisection.observe(record.perforated) {
+                *error = Some(e.context(format!("{}", cases[i].display())));
+            }
+        }
+    }
+    let results: Vec<Result<(f64, campaign::Bracket, usize)>> = bisections
+        .into_iter()
+        .map(|(h, b, runs, error)| match error {
+            Some(e) => Err(e),
+            None => Ok((h, b.bracket().expect("finished"), runs)),
+        })
+        .collect();
     let mut rows = String::from("thickness_mm,ballistic_limit,not_perforating,perforating,runs\n");
     let mut points = Vec::new();
     // A thickness whose bisection stopped on a failed run is reported; the others are written.
@@ -503,4 +537,25 @@ pub fn plot_run(directory: &Path) -> Result<Vec<PathBuf>> {
         );
     }
     Ok(written)
+}
+
+/// `otm-var campaign task ROUND INDEX`: one task of a Slurm round runs (or resumes) its run
+/// exactly as a local job does; its messages go to the task's log.
+pub fn task(round: &Path, index: usize) -> Result<()> {
+    let r = crate::ballistics::slurm::read_round(round)?;
+    let Some(run) = r.runs.get(index) else {
+        bail!("{}: no task {index} (the round has {} runs)", round.display(), r.runs.len());
+    };
+    // Slurm signals every process of the task (at its time limit, or on scancel): the run
+    // checkpoints and writes its summary; this process waits for it instead of ending first.
+    let _ = ctrlc::set_handler(|| eprintln!("otm-var campaign task: signalled; waiting for the run to checkpoint"));
+    let launcher = Launcher {
+        program: r.program.clone(),
+        jobs: 1,
+        threads_per_job: r.threads,
+        keep_going: r.keep_going,
+        quiet: false,
+        slurm: None,
+    };
+    launcher.run_one(&RunSpec::of_task(run))
 }

@@ -8,7 +8,7 @@ pub mod inspect;
 use crate::case::LoadedCase;
 use crate::kinematics::discretisation::Discretisation;
 use anyhow::{Context, Result};
-use args::{CaseArgs, Cli, Command, Fit, Inspect, PathArg, ResumeArgs, RunArgs};
+use args::{CampaignCommand, CaseArgs, Cli, Command, Fit, Inspect, PathArg, ResumeArgs, RunArgs};
 use clap::Parser;
 use std::path::PathBuf;
 use variational::paths::LoadPath;
@@ -43,6 +43,10 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::BallisticLimit(args) => campaign::ballistic_limit(&args)?,
         Command::Convergence(args) => campaign::convergence(&args)?,
         Command::Fit(Fit::RechtIpson { csv }) => campaign::fit_recht_ipson(&csv)?,
+        Command::Campaign(CampaignCommand::Status { directory }) => {
+            print!("{}", crate::ballistics::slurm::status_report(&directory)?)
+        }
+        Command::Campaign(CampaignCommand::Task { round, index }) => campaign::task(&round, index)?,
         Command::Plot { directory } => {
             for path in campaign::plot_run(&directory)? {
                 println!("wrote {}", path.display());
@@ -74,6 +78,11 @@ pub fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
+        // A detached Slurm round: what was submitted is the command's result.
+        Err(e) if e.downcast_ref::<crate::ballistics::slurm::Detached>().is_some() => {
+            println!("otm-var: {e}");
+            std::process::ExitCode::SUCCESS
+        }
         Err(e) => {
             let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
             eprintln!("error: {}", chain.join(": "));
