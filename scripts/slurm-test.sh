@@ -132,10 +132,12 @@ out=$("$OTM" "${ONE[@]}" --scheduler slurm --cpus-per-task 1 --detach --out "$D/
 echo "$out" | grep -q "submitted" || fail "detach did not say what it submitted: $out"
 "$OTM" campaign status "$D/detached" | tee "$D/status.txt" | grep -Eq "pending|running|done" \
     || fail "campaign status: $(cat "$D/status.txt")"
-for _ in $(seq 120); do [ -z "$(squeue -h 2>/dev/null)" ] && break; sleep 0.5; done
-"$OTM" campaign status "$D/detached" | grep -q "1 done" || fail "the detached run is not done: $("$OTM" campaign status "$D/detached")"
+# At once, while the job may still be queued: the command waits for it instead of submitting
+# the run again, then writes the table.
 "$OTM" "${ONE[@]}" --scheduler slurm --cpus-per-task 1 --out "$D/detached" || fail "collecting the detached sweep"
 [ -f "$D/detached/sweep.csv" ] || fail "no table after the detached round"
+[ "$(ls "$D"/detached/slurm/round-*.toml | wc -l)" = 1 ] || fail "the detached run was submitted again"
+"$OTM" campaign status "$D/detached" | grep -q "1 done" || fail "the detached run is not done: $("$OTM" campaign status "$D/detached")"
 say "detach and status done"
 
 # 3. sbatch refusing (no such partition) or missing: a clear error, nothing written.

@@ -180,7 +180,9 @@ impl Launcher {
     /// The round as one Slurm array job: every run not finished yet is a task (an interrupted
     /// one is resumed by its task); then every record, or the runs that did not finish.
     fn run_all_on_slurm(&self, slurm: &super::slurm::SlurmOptions, specs: &[RunSpec]) -> Result<Vec<RunRecord>> {
-        use super::slurm::{check_round, run_round, Round};
+        use super::slurm::{check_round, run_round, wait_for_earlier_rounds, Round};
+        let directories: Vec<PathBuf> = specs.iter().filter(|s| !finished(s)).map(|s| s.directory.clone()).collect();
+        wait_for_earlier_rounds(slurm, &directories)?;
         let unfinished: Vec<&RunSpec> = specs.iter().filter(|s| !finished(s)).collect();
         if !unfinished.is_empty() {
             let round = Round {

@@ -189,15 +189,41 @@ pub fn run_round(options: &SlurmOptions, round: Round) -> Result<()> {
         }
         .into());
     }
-    wait(options, &job, &round)
+    let directories: Vec<PathBuf> = round.runs.iter().map(|r| r.directory.clone()).collect();
+    wait(options, &job, &directories)
 }
 
-/// Poll until job `job` has left the queue, showing how many of the round's runs have ended.
-fn wait(options: &SlurmOptions, job: &str, round: &Round) -> Result<()> {
+/// Wait for the earlier rounds (a detached one, or one of an interrupted command) whose job is
+/// still queued or running and that hold any of `directories`: their runs are not submitted
+/// twice.
+pub fn wait_for_earlier_rounds(options: &SlurmOptions, directories: &[PathBuf]) -> Result<()> {
+    for (k, path) in rounds(&options.campaign) {
+        let Ok(job) = std::fs::read_to_string(slurm_dir(&options.campaign).join(format!("round-{k}.job"))) else {
+            continue;
+        };
+        let round = read_round(&path)?;
+        let runs: Vec<PathBuf> =
+            round.runs.iter().map(|r| r.directory.clone()).filter(|d| directories.contains(d)).collect();
+        if !runs.is_empty() && job_active(job.trim())? {
+            if !options.quiet {
+                eprintln!(
+                    "otm-var: Slurm job {} (round {k}) still holds {} of these runs: waiting for it",
+                    job.trim(),
+                    runs.len()
+                );
+            }
+            wait(options, job.trim(), &runs)?;
+        }
+    }
+    Ok(())
+}
+
+/// Poll until job `job` has left the queue, showing how many of `runs` have ended.
+fn wait(options: &SlurmOptions, job: &str, runs: &[PathBuf]) -> Result<()> {
     use std::io::IsTerminal;
-    let ended = || round.runs.iter().filter(|r| state_of(&r.directory, None).ended()).count();
+    let ended = || runs.iter().filter(|d| state_of(d, None).ended()).count();
     let bar = (!options.quiet && std::io::stderr().is_terminal()).then(|| {
-        let bar = indicatif::ProgressBar::new(round.runs.len() as u64);
+        let bar = indicatif::ProgressBar::new(runs.len() as u64);
         bar.set_style(
             indicatif::ProgressStyle::with_template("Slurm job {msg} {bar:30} {pos}/{len} runs ended, {elapsed}")
                 .expect("valid template"),
@@ -206,7 +232,7 @@ fn wait(options: &SlurmOptions, job: &str, round: &Round) -> Result<()> {
         bar
     });
     if !options.quiet && bar.is_none() {
-        eprintln!("otm-var: Slurm job {job}: {} runs submitted, waiting", round.runs.len());
+        eprintln!("otm-var: Slurm job {job}: waiting for {} runs", runs.len());
     }
     let mut last_line = std::time::Instant::now();
     while job_active(job)? {
@@ -214,7 +240,7 @@ fn wait(options: &SlurmOptions, job: &str, round: &Round) -> Result<()> {
         if let Some(bar) = &bar {
             bar.set_position(done as u64);
         } else if !options.quiet && last_line.elapsed().as_secs() >= 30 {
-            eprintln!("otm-var: Slurm job {job}: {done}/{} runs ended", round.runs.len());
+            eprintln!("otm-var: Slurm job {job}: {done}/{} runs ended", runs.len());
             last_line = std::time::Instant::now();
         }
         std::thread::sleep(std::time::Duration::from_millis(500));
