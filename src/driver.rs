@@ -55,6 +55,8 @@ pub struct RunControl<'a> {
     pub interrupt: &'a AtomicBool,
     /// The bookkeeping of the checkpoint this run resumes from.
     pub resume: Option<DriverState>,
+    /// `run.stop_when_settled`: end a ballistic run once its outcome is settled.
+    pub stop_when_settled: bool,
 }
 
 /// Run `sim` to its end time, writing into `writer`.
@@ -166,8 +168,9 @@ pub fn run(
                     conservation: &conservation,
                     wall_seconds: start.elapsed().as_secs_f64(),
                 });
-                // A ballistic run ends once its outcome is settled.
-                if ballistics.as_mut().is_some_and(|b| b.observe(sim)) {
+                // A ballistic run ends once its outcome is settled (unless the case asks for
+                // its whole end time; the monitor still watches).
+                if ballistics.as_mut().is_some_and(|b| b.observe(sim)) && control.stop_when_settled {
                     break;
                 }
             }

@@ -41,6 +41,8 @@ fn base_case_parses_with_defaults() {
     assert_eq!(c.solver.cfl, 0.3);
     assert_eq!(c.solver.gamma, 1.8);
     assert_eq!(c.bodies[0].spacing, 1e-3);
+    assert!(c.run.stop_when_settled, "a ballistic run ends once settled unless told otherwise");
+    assert!(!load(BASE, None, &["run.stop_when_settled=false"]).unwrap().case.run.stop_when_settled);
 }
 
 #[test]

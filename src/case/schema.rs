@@ -34,6 +34,15 @@ pub struct RunSection {
     /// Body force per unit mass (m/s^2), e.g. `[0, 0, -9.81]`.
     #[serde(default)]
     pub gravity: [f64; 3],
+    /// A ballistic run ends once its outcome is settled (the projectile stopped and turned
+    /// back, or left with a steady velocity); `false` runs to `end_time` (an energy budget
+    /// over the whole time, the plate's settling).
+    #[serde(default = "default_true")]
+    pub stop_when_settled: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 fn default_cfl() -> f64 {

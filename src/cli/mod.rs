@@ -240,6 +240,7 @@ fn session(
             identity,
             interrupt: &interrupt,
             resume: resume_state,
+            stop_when_settled: loaded.case.run.stop_when_settled,
         };
         let result = driver::run(&mut sim, &mut writer, control, &mut progress)?;
         if let Some(bar) = &bar {
