@@ -106,13 +106,19 @@ impl LoadedCase {
         overrides: &[Override],
     ) -> Result<Self, CaseError> {
         let base = Self::parse(text.clone(), path.clone(), directory.clone(), None, overrides)?;
+        let mut chosen = None;
         for (name, table) in &base.case.levels {
-            Self::parse(text.clone(), path.clone(), directory.clone(), Some(name), overrides)
+            let with_level = Self::parse(text.clone(), path.clone(), directory.clone(), Some(name), overrides)
                 .map_err(|e| base.level_error(name, table, e))?;
+            if level == Some(name.as_str()) {
+                chosen = Some(with_level);
+            }
         }
-        match level {
-            None => Ok(base),
-            Some(level) => Self::parse(text, path, directory, Some(level), overrides),
+        match (level, chosen) {
+            (None, _) => Ok(base),
+            (Some(_), Some(loaded)) => Ok(loaded),
+            // An unknown level: its parse names the levels there are.
+            (Some(level), None) => Self::parse(text, path, directory, Some(level), overrides),
         }
     }
 

@@ -63,10 +63,10 @@ pub fn check_update_output(u: crate::Update) -> Result<crate::Update, MaterialEr
     Ok(u)
 }
 
-/// The tangent, if finite.
-pub fn check_tangent(t: crate::Tangent) -> Result<crate::Tangent, MaterialError> {
+/// `Ok(())` if every entry of the tangent is finite.
+pub fn check_tangent(t: &crate::Tangent) -> Result<(), MaterialError> {
     match t.iter().find(|x| !x.is_finite()) {
         Some(&value) => Err(MaterialError::NonFinite { what: "consistent tangent", value }),
-        None => Ok(t),
+        None => Ok(()),
     }
 }

@@ -175,7 +175,8 @@ impl Material for NeoHookean {
             t[(i + 3 * jj, k + 3 * l)] =
                 delta + (mu - lambda * ln_j) * fi[(jj, k)] * fi[(l, i)] + lambda * fi[(jj, i)] * fi[(l, k)];
         }
-        check_tangent(t)
+        check_tangent(&t)?;
+        Ok(t)
     }
 }
 

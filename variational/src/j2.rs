@@ -20,7 +20,7 @@
 //! Heating is staggered: the mechanical update runs at the temperature of `t_k`, then
 //! `rho c dT = beta D` with `D` the work dissipated over the step.
 
-use crate::admissible::{check_update_input, check_update_output};
+use crate::admissible::{check_tangent, check_update_input, check_update_output};
 use crate::eos::MieGruneisen;
 use crate::error::require_positive;
 use crate::kinematics::{from_principal, jacobian};
@@ -454,9 +454,7 @@ impl J2Thermoviscoplastic {
             // Written in place: the 9x9 tangent is 648 bytes, and moving it through the
             // returns cost a tenth of the update.
             self.tangent_from(f, &(fp_inv * fp_inv.transpose()), &principal, &kirchhoff, &f_inv_t, shear, kappa, out);
-            if let Some(&value) = out.iter().find(|x| !x.is_finite()) {
-                return Err(MaterialError::NonFinite { what: "consistent tangent", value });
-            }
+            check_tangent(out)?;
         }
         let update = Update {
             first_piola: kirchhoff * f_inv_t,
