@@ -265,6 +265,9 @@ pub fn summary(sim: &Simulation, r: &RunResult) -> toml::Table {
     t.insert("relative_momentum_error".into(), r.conservation.relative_momentum_error().into());
     t.insert("kept_going_failures".into(), (sim.kept_going_total as i64).into());
     t.insert("melted_points".into(), (sim.melted_total as i64).into());
+    t.insert("distorted_points".into(), (sim.distorted_total as i64).into());
+    // Range searches of the Verlet lists since this process started the run (or resumed it).
+    t.insert("neighbour_list_builds".into(), (sim.verlet.builds as i64).into());
     if sim.settings.time_step == crate::case::TimeStepRule::Energy {
         t.insert("energy_root_failures".into(), (sim.energy_root_failures as i64).into());
     }
@@ -276,6 +279,10 @@ pub fn summary(sim: &Simulation, r: &RunResult) -> toml::Table {
         bt.insert("velocity".into(), toml::Value::Array(vec![v.x.into(), v.y.into(), v.z.into()]));
         bt.insert("centre_of_mass".into(), toml::Value::Array(vec![com.x.into(), com.y.into(), com.z.into()]));
         bt.insert("failed_points".into(), (failed as i64).into());
+        // The kick masses' largest addition, against the body's mass (#18: at most 1e-4).
+        let added = sim.peak_added_mass.get(b).copied().unwrap_or(0.0);
+        bt.insert("peak_added_mass".into(), added.into());
+        bt.insert("peak_added_mass_fraction".into(), (added / mass).into());
         bodies.insert(sim.bodies[b].name.clone(), bt.into());
     }
     t.insert("bodies".into(), bodies.into());

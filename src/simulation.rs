@@ -11,6 +11,7 @@ use crate::diagnostics::{Diagnostics, EnergyAccounts, StageTimes, StepReport};
 use crate::kinematics::discretisation::BodyRange;
 use crate::kinematics::neighbourhoods::SearchBackend;
 use crate::kinematics::shape_functions::LmeSettings;
+use crate::kinematics::verlet_lists::VerletLists;
 use crate::physics::boundary::Constraints;
 use crate::physics::fracture::Eigenerosion;
 use crate::state::{MaterialPoints, Nodes};
@@ -80,6 +81,9 @@ pub struct Simulation {
     pub nodes: Nodes,
     pub points: MaterialPoints,
     pub shape: ShapeFunctions,
+    /// The neighbour lists with a skin that answer the reconnections' range searches (not
+    /// checkpointed: built again on resume, with the same neighbourhoods).
+    pub verlet: VerletLists,
     pub constraints: Constraints,
     pub step: u64,
     pub time: f64,
@@ -95,6 +99,10 @@ pub struct Simulation {
     pub kept_going_total: u64,
     /// Material points failed at their melting temperature since t = 0.
     pub melted_total: u64,
+    /// Material points failed as too distorted for their nodes (`Self::distorted_points`).
+    pub distorted_total: u64,
+    /// Per body: the largest mass the explicit step's kick masses added at any step (kg).
+    pub peak_added_mass: Vec<f64>,
     /// Variational mode: the tangent's pattern and symbolic factorisation (rebuilt after each
     /// reconnection), and the relative residuals of the last step's Newton iterations.
     pub tangent_pattern: Option<TangentPattern>,
@@ -198,7 +206,7 @@ impl Simulation {
         let shape = self.shape.value.capacity() * 8
             + self.shape.gradient.capacity() * v3
             + (h.point_offsets.capacity() + h.pair_node.capacity()) * 4;
-        nodes + points + shape
+        nodes + points + shape + self.verlet.memory_bytes()
     }
 
     /// Per body: mass, centre of mass and mass-averaged velocity of its material points, and its

@@ -168,3 +168,45 @@ fn nodes_of_a_previous_neighbourhood_join_the_chosen_points_once() {
     assert_eq!(joined.chunks[0].points, 0..3);
     assert_eq!(joined.chunks[0].nodes, 0..10);
 }
+
+/// Verlet lists over a cloud in motion (random walks of points and nodes, 60 steps, with
+/// contact by radius and by box): at every step exactly the neighbourhoods of a full search
+/// (as sorted lists), while built again only when the motion used up the skin.
+#[test]
+fn verlet_lists_equal_a_full_search_while_the_cloud_moves() {
+    use otm_var::kinematics::verlet_lists::VerletLists;
+    let mut rng = StdRng::seed_from_u64(5);
+    for contact_box in [false, true] {
+        let mut node_position: Vec<Vector3<f64>> =
+            (0..2000).map(|_| Vector3::from_fn(|_, _| rng.random_range(0.0..1.0))).collect();
+        let node_body: Vec<u32> = node_position.iter().map(|x| (x.x > 0.5) as u32).collect();
+        let mut point_position: Vec<Vector3<f64>> =
+            (0..1500).map(|_| Vector3::from_fn(|_, _| rng.random_range(0.0..1.0))).collect();
+        let point_body: Vec<u32> = point_position.iter().map(|x| (x.x > 0.5) as u32).collect();
+        let support: Vec<Vector3<f64>> =
+            point_position.iter().map(|x| Vector3::new(0.08, 0.08, 0.04 + 0.04 * x.y)).collect();
+        let contact_axes: Vec<Vector3<f64>> = support.iter().map(|s| s * 0.5).collect();
+        let mut lists = VerletLists::new(0.02);
+        for step in 0..60 {
+            let q = NeighbourQuery {
+                node_position: &node_position,
+                node_body: &node_body,
+                point_position: &point_position,
+                point_body: &point_body,
+                support: &support,
+                contact_radius: 0.05,
+                contact_axes: contact_box.then_some(contact_axes.as_slice()),
+            };
+            let expected = Neighbourhoods::build(&q, SearchBackend::CellList).sorted_by_node();
+            let found = lists.neighbourhoods(&q, SearchBackend::CellList);
+            assert_eq!(found.point_offsets, expected.point_offsets, "step {step}");
+            assert_eq!(found.pair_node, expected.pair_node, "step {step}");
+            for x in node_position.iter_mut().chain(point_position.iter_mut()) {
+                *x += Vector3::from_fn(|_, _| rng.random_range(-0.002..0.002));
+            }
+        }
+        // Each step moves a point and a node by at most 0.0035 each: a build every ~3 steps at
+        // worst, far fewer in practice.
+        assert!(lists.builds > 1 && lists.builds < 30, "{} builds in 60 steps", lists.builds);
+    }
+}

@@ -206,23 +206,38 @@ fn non_finite_state_is_located() {
     );
 }
 
-/// Under --keep-going the inverted points of a step 5x the stable one are failed, until the
-/// cloud is so scrambled that a material point leaves every neighbourhood.
+/// A material point carried away from every node, with no node of the last reconnection to
+/// fall back on (a crafted state: its neighbourhood emptied), is a located failure under
+/// `--keep-going` too, naming the step, the body, the point and the cause. (Until 2026-12-15 a
+/// keep-going run of the bar at a fixed step 5x the stable one scrambled its cloud until a
+/// point left every neighbourhood; with ill-conditioned points reconnected to more nodes that
+/// run completes, with 356 points failed, so the state is crafted here.)
 #[test]
 fn a_point_leaving_every_neighbourhood_is_located() {
-    provoke(
-        "orphan",
-        &[
-            "--keep-going",
-            "--set",
-            "solver.time_step=\"fixed\"",
-            "--set",
-            "solver.dt=1.2e-7",
-            "--set",
-            "bodies.left.velocity=[3000.0,0.0,0.0]",
-        ],
-        "left every neighbourhood",
-    );
+    use otm_var::case::LoadedCase;
+    use otm_var::diagnostics::StageClock;
+    use otm_var::kinematics::neighbourhoods::Neighbourhoods;
+    use otm_var::simulation::Simulation;
+    let loaded = LoadedCase::load(&case("bar-impact.toml"), None, &[]).unwrap();
+    let mut sim = Simulation::new(&loaded).unwrap();
+    sim.settings.keep_going = true;
+    let stray = 36;
+    let h = &sim.shape.neighbourhoods;
+    let mut point_offsets = vec![0u32];
+    let mut pair_node = Vec::new();
+    for p in 0..sim.points.len() {
+        if p != stray {
+            pair_node.extend_from_slice(h.nodes_of(p));
+        }
+        point_offsets.push(pair_node.len() as u32);
+    }
+    sim.shape.neighbourhoods = Neighbourhoods::from_pairs(point_offsets, pair_node);
+    sim.points.position[stray].x += 1.0;
+    let error = sim.reconnect(&mut StageClock::start()).expect_err("the point has no node");
+    assert_eq!(error.point, Some(stray));
+    assert_eq!(error.body, sim.body_of_point(stray));
+    assert_eq!(error.step, 0);
+    assert!(error.cause.contains("left every neighbourhood"), "{}", error.cause);
 }
 
 /// Max-ent at reconnection, for one material point (spacing 1) beside a cluster of nodes

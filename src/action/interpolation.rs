@@ -4,6 +4,7 @@
 
 use crate::kinematics::neighbourhoods::{NeighbourQuery, Neighbourhoods, SearchBackend};
 use crate::kinematics::shape_functions::{evaluate, scaled_neighbourhood_radius, LmeError, LmeScratch, LmeSettings};
+use crate::kinematics::verlet_lists::VerletLists;
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
@@ -35,7 +36,7 @@ const SUPPORT_ENLARGEMENT: f64 = 1.5;
 const MAX_SUPPORT_ENLARGEMENTS: usize = 2;
 
 /// Material points per parallel task.
-const CHUNK: usize = 512;
+const CHUNK: usize = 128;
 
 /// Split `data` (aligned with the pairs) into the pair ranges of consecutive point chunks.
 fn pair_chunks_mut<'a, T>(
@@ -145,90 +146,287 @@ fn nearest_node(c: &Connectivity, neighbourhoods: &Neighbourhoods, p: usize) -> 
     })
 }
 
+/// `sum_a |grad N_a(x_p)|` times the smallest spacing above which a material point counts as
+/// ill-conditioned (near the boundary of its nodes' hull). Measured on the default case
+/// mid-perforation (25 us, unfailed points): median 2.9, 99th percentile 4.2, 99.9th 7.9, and
+/// 115 for the point that cut the step to a tenth (3.2 with its support grown by a quarter).
+pub const ILL_CONDITIONED_GRADIENT_SUM: f64 = 8.0;
+
+/// `sum_a |grad N_a(x_p)|` of material point `p`.
+fn gradient_sum(neighbourhoods: &Neighbourhoods, gradient: &[Vector3<f64>], p: usize) -> f64 {
+    gradient[neighbourhoods.pairs(p)].iter().map(|g| g.norm()).sum()
+}
+
+/// The unfailed material points, other than `failing`, whose max-ent gradients are
+/// ill-conditioned ([`ILL_CONDITIONED_GRADIENT_SUM`]), in increasing order.
+fn ill_conditioned(
+    c: &Connectivity,
+    neighbourhoods: &Neighbourhoods,
+    gradient: &[Vector3<f64>],
+    failing: &[usize],
+) -> Vec<usize> {
+    (0..c.point_position.len())
+        .into_par_iter()
+        .filter(|&p| {
+            !c.point_failed[p]
+                && gradient_sum(neighbourhoods, gradient, p) * c.point_spacing[p].min() > ILL_CONDITIONED_GRADIENT_SUM
+                && failing.binary_search(&p).is_err()
+        })
+        .collect()
+}
+
+/// Max-ent functions of some material points (`points`, increasing) on neighbourhoods of
+/// their own (`neighbourhoods`, whose point `i` is `points[i]`).
+struct Revision {
+    neighbourhoods: Neighbourhoods,
+    value: Vec<f64>,
+    gradient: Vec<Vector3<f64>>,
+    multiplier: Vec<Vector3<f64>>,
+    newton_iterations: usize,
+    contact_fallbacks: usize,
+    /// By global point index, increasing.
+    failures: Vec<ShapeFunctionFailure>,
+}
+
+impl Revision {
+    fn evaluate(
+        c: &Connectivity,
+        settings: &LmeSettings,
+        neighbourhoods: Neighbourhoods,
+        points: &[usize],
+        multiplier: &[Vector3<f64>],
+    ) -> Self {
+        let position: Vec<Vector3<f64>> = points.iter().map(|&p| c.point_position[p]).collect();
+        let body: Vec<u32> = points.iter().map(|&p| c.point_body[p]).collect();
+        let spacing: Vec<Vector3<f64>> = points.iter().map(|&p| c.point_spacing[p]).collect();
+        let failed: Vec<bool> = points.iter().map(|&p| c.point_failed[p]).collect();
+        let sub = Connectivity {
+            point_position: &position,
+            point_body: &body,
+            point_spacing: &spacing,
+            point_failed: &failed,
+            previous: None,
+            ..*c
+        };
+        let mut multiplier: Vec<Vector3<f64>> = points.iter().map(|&p| multiplier[p]).collect();
+        let (value, gradient, newton_iterations, contact_fallbacks, mut failures) =
+            ShapeFunctions::evaluate_all(&sub, settings, &neighbourhoods, &mut multiplier);
+        for f in &mut failures {
+            f.point = points[f.point];
+        }
+        Self { neighbourhoods, value, gradient, multiplier, newton_iterations, contact_fallbacks, failures }
+    }
+
+    fn failed(&self, p: usize) -> bool {
+        self.failures.binary_search_by_key(&p, |f| f.point).is_ok()
+    }
+
+    fn gradient_sum(&self, i: usize) -> f64 {
+        gradient_sum(&self.neighbourhoods, &self.gradient, i)
+    }
+
+    /// The neighbourhoods, values and gradients with those of the `accepted` points replaced.
+    #[allow(clippy::type_complexity)]
+    fn splice(
+        &self,
+        neighbourhoods: &Neighbourhoods,
+        value: &[f64],
+        gradient: &[Vector3<f64>],
+        points: &[usize],
+        accepted: &[bool],
+    ) -> (Neighbourhoods, Vec<f64>, Vec<Vector3<f64>>) {
+        let n_points = neighbourhoods.point_offsets.len() - 1;
+        let mut point_offsets = Vec::with_capacity(n_points + 1);
+        let mut pair_node = Vec::with_capacity(neighbourhoods.pair_count());
+        let mut new_value = Vec::with_capacity(value.len());
+        let mut new_gradient = Vec::with_capacity(gradient.len());
+        point_offsets.push(0u32);
+        let mut next = points.iter().zip(accepted).enumerate().filter(|(_, (_, a))| **a).peekable();
+        for p in 0..n_points {
+            let (source, range) = match next.peek() {
+                Some((i, (q, _))) if **q == p => {
+                    let i = *i;
+                    next.next();
+                    (&self.neighbourhoods, (&self.value[..], &self.gradient[..], self.neighbourhoods.pairs(i)))
+                }
+                _ => (neighbourhoods, (value, gradient, neighbourhoods.pairs(p))),
+            };
+            let (values, gradients, pairs) = range;
+            pair_node.extend_from_slice(&source.pair_node[pairs.clone()]);
+            new_value.extend_from_slice(&values[pairs.clone()]);
+            new_gradient.extend_from_slice(&gradients[pairs]);
+            point_offsets.push(pair_node.len() as u32);
+        }
+        (Neighbourhoods::from_pairs(point_offsets, pair_node), new_value, new_gradient)
+    }
+}
+
 impl ShapeFunctions {
     /// Reconnect: neighbourhoods by range search, then LME values and gradients at every
     /// material point (warm-started from and updating `multiplier`).
+    ///
+    /// A point of a distorted cell at a surface can fall outside the convex hull of the nodes
+    /// within its support (LME has no solution there), and a point whose cell has been
+    /// stretched can sit just inside it, where the max-ent gradients blow up as the inverse
+    /// distance to the hull's face (`sum_a |grad N_a| h > ILL_CONDITIONED_GRADIENT_SUM`): such
+    /// a point is as stiff as a cell that thin, and it set the nodal stable step of its nodes
+    /// a tenth of the `cfl` step in the default case. Either point's support grows by half, up
+    /// to twice, and only its neighbourhood and functions are recomputed; an ill-conditioned
+    /// point keeps its larger support only where that lowers its gradients **(ours)**.
     pub fn reconnect(
         c: &Connectivity,
         settings: &LmeSettings,
         multiplier: &mut [Vector3<f64>],
     ) -> Result<Self, ShapeFunctionFailure> {
+        Self::reconnect_with(c, settings, multiplier, None)
+    }
+
+    /// [`Self::reconnect`], with the first search answered by Verlet lists when given (the
+    /// same neighbourhoods, found faster while the motion stays within their skin).
+    pub fn reconnect_with(
+        c: &Connectivity,
+        settings: &LmeSettings,
+        multiplier: &mut [Vector3<f64>],
+        lists: Option<&mut VerletLists>,
+    ) -> Result<Self, ShapeFunctionFailure> {
         let radius = scaled_neighbourhood_radius(settings.gamma, c.lme_tolerance);
         let mut support: Vec<Vector3<f64>> = c.point_spacing.par_iter().map(|h| h * radius).collect();
         let contact_axes: Option<Vec<Vector3<f64>>> =
             c.contact_reach.map(|reach| c.point_spacing.par_iter().map(|h| h * reach).collect());
-        let (mut search_seconds, mut lme_seconds, mut enlarged) = (0.0, 0.0, 0);
-        // A point of a distorted cell at a surface can fall outside the convex hull of the
-        // nodes within its support (LME has no solution there): its support grows by half,
-        // up to twice, before the failure is reported **(ours)**.
-        for attempt in 0..=MAX_SUPPORT_ENLARGEMENTS {
-            let query = NeighbourQuery {
+        let search_start = std::time::Instant::now();
+        let query = NeighbourQuery {
+            node_position: c.node_position,
+            node_body: c.node_body,
+            point_position: c.point_position,
+            point_body: c.point_body,
+            support: &support,
+            contact_radius: c.contact_radius,
+            contact_axes: contact_axes.as_deref(),
+        };
+        let mut neighbourhoods = match lists {
+            Some(lists) => lists.neighbourhoods(&query, c.backend),
+            None => Neighbourhoods::build(&query, c.backend).sorted_by_node(),
+        };
+        let mut search_seconds = search_start.elapsed().as_secs_f64();
+        let lme_start = std::time::Instant::now();
+        let (mut value, mut gradient, mut newton_iterations, mut contact_fallbacks, mut failures) =
+            Self::evaluate_all(c, settings, &neighbourhoods, multiplier);
+        let mut lme_seconds = lme_start.elapsed().as_secs_f64();
+        let mut enlarged = 0;
+        for _ in 0..MAX_SUPPORT_ENLARGEMENTS {
+            let failing: Vec<usize> = failures.iter().map(|f| f.point).collect();
+            let ill = ill_conditioned(c, &neighbourhoods, &gradient, &failing);
+            if failing.is_empty() && ill.is_empty() {
+                break;
+            }
+            let mut points: Vec<usize> = failing.iter().chain(&ill).copied().collect();
+            points.sort_unstable();
+            enlarged += points.len();
+            let search_start = std::time::Instant::now();
+            let grown: Vec<Vector3<f64>> = points.iter().map(|&p| support[p] * SUPPORT_ENLARGEMENT).collect();
+            let contact: Option<Vec<Vector3<f64>>> =
+                contact_axes.as_ref().map(|axes| points.iter().map(|&p| axes[p]).collect());
+            let position: Vec<Vector3<f64>> = points.iter().map(|&p| c.point_position[p]).collect();
+            let body: Vec<u32> = points.iter().map(|&p| c.point_body[p]).collect();
+            let sub_query = NeighbourQuery {
+                point_position: &position,
+                point_body: &body,
+                support: &grown,
+                contact_axes: contact.as_deref(),
                 node_position: c.node_position,
                 node_body: c.node_body,
-                point_position: c.point_position,
-                point_body: c.point_body,
-                support: &support,
                 contact_radius: c.contact_radius,
-                contact_axes: contact_axes.as_deref(),
             };
-            let search_start = std::time::Instant::now();
-            let mut neighbourhoods = Neighbourhoods::build(&query, c.backend);
+            let sub = Neighbourhoods::build(&sub_query, c.backend).sorted_by_node();
             search_seconds += search_start.elapsed().as_secs_f64();
             let lme_start = std::time::Instant::now();
-            let (mut value, mut gradient, mut newton_iterations, mut contact_fallbacks, mut failures) =
-                Self::evaluate_all(c, settings, &neighbourhoods, multiplier);
-            let last = attempt == MAX_SUPPORT_ENLARGEMENTS;
-            if last && !failures.is_empty() {
-                // Nodes that moved apart (a stretched fragment, a crack's lip) can leave a point
-                // outside the hull of every node within its grown support; its previous nodes
-                // still enclose it, so they join its neighbourhood **(ours)**.
-                if let Some(previous) =
-                    c.previous.filter(|n| n.point_offsets.len() == neighbourhoods.point_offsets.len())
-                {
-                    let points: Vec<usize> = failures.iter().map(|f| f.point).collect();
-                    neighbourhoods = neighbourhoods.with_nodes_of(previous, &points);
-                    (value, gradient, newton_iterations, contact_fallbacks, failures) =
-                        Self::evaluate_all(c, settings, &neighbourhoods, multiplier);
+            let revision = Revision::evaluate(c, settings, sub, &points, multiplier);
+            // A failing point takes its larger support whatever it gives; an ill-conditioned
+            // one only where it converged to smaller gradients.
+            let accepted: Vec<bool> = points
+                .iter()
+                .enumerate()
+                .map(|(i, &p)| {
+                    failing.binary_search(&p).is_ok()
+                        || (!revision.failed(p)
+                            && revision.gradient_sum(i) < gradient_sum(&neighbourhoods, &gradient, p))
+                })
+                .collect();
+            for (i, &p) in points.iter().enumerate() {
+                if accepted[i] {
+                    support[p] = grown[i];
+                    multiplier[p] = revision.multiplier[i];
                 }
             }
+            newton_iterations += revision.newton_iterations;
+            contact_fallbacks += revision.contact_fallbacks;
+            failures.retain(|f| points.binary_search(&f.point).is_err());
+            failures.extend(revision.failures.iter().filter(|f| failing.binary_search(&f.point).is_ok()).cloned());
+            failures.sort_unstable_by_key(|f| f.point);
+            (neighbourhoods, value, gradient) = revision.splice(&neighbourhoods, &value, &gradient, &points, &accepted);
             lme_seconds += lme_start.elapsed().as_secs_f64();
-            let mut orphans = Vec::new();
-            if last && c.keep_going && failures.iter().all(|f| !neighbourhoods.nodes_of(f.point).is_empty()) {
-                for f in &failures {
-                    let pairs = neighbourhoods.pairs(f.point);
-                    let nearest = pairs.start + nearest_node(c, &neighbourhoods, f.point).expect("non-empty");
-                    for k in pairs {
-                        value[k] = if k == nearest { 1.0 } else { 0.0 };
-                        gradient[k] = Vector3::zeros();
+        }
+        if !failures.is_empty() {
+            // Nodes that moved apart (a stretched fragment, a crack's lip) can leave a point
+            // outside the hull of every node within its grown support; its previous nodes
+            // still enclose it, so they join its neighbourhood **(ours)**.
+            if let Some(previous) = c.previous.filter(|n| n.point_offsets.len() == neighbourhoods.point_offsets.len()) {
+                let lme_start = std::time::Instant::now();
+                let points: Vec<usize> = failures.iter().map(|f| f.point).collect();
+                let mut point_offsets = vec![0u32];
+                let mut pair_node = Vec::new();
+                for &p in &points {
+                    let start = pair_node.len();
+                    pair_node.extend_from_slice(neighbourhoods.nodes_of(p));
+                    for &a in previous.nodes_of(p) {
+                        if !pair_node[start..].contains(&a) {
+                            pair_node.push(a);
+                        }
                     }
-                    orphans.push(f.point);
+                    point_offsets.push(pair_node.len() as u32);
                 }
-            }
-            if failures.is_empty() || !orphans.is_empty() {
-                return Ok(Self {
-                    neighbourhoods,
-                    value,
-                    gradient,
-                    newton_iterations,
-                    contact_fallbacks,
-                    enlarged_neighbourhoods: enlarged,
-                    orphans,
-                    search_seconds,
-                    lme_seconds,
-                });
-            }
-            if last {
-                // Under keep_going the run stops only for a point with no node at all: name it.
-                let stopping =
-                    failures.iter().position(|f| c.keep_going && neighbourhoods.nodes_of(f.point).is_empty());
-                return Err(failures.swap_remove(stopping.unwrap_or(0)));
-            }
-            enlarged += failures.len();
-            for f in &failures {
-                support[f.point] *= SUPPORT_ENLARGEMENT;
+                let sub = Neighbourhoods::from_pairs(point_offsets, pair_node);
+                let revision = Revision::evaluate(c, settings, sub, &points, multiplier);
+                for (i, &p) in points.iter().enumerate() {
+                    multiplier[p] = revision.multiplier[i];
+                }
+                newton_iterations += revision.newton_iterations;
+                contact_fallbacks += revision.contact_fallbacks;
+                failures.clone_from(&revision.failures);
+                let accepted = vec![true; points.len()];
+                (neighbourhoods, value, gradient) =
+                    revision.splice(&neighbourhoods, &value, &gradient, &points, &accepted);
+                lme_seconds += lme_start.elapsed().as_secs_f64();
             }
         }
-        unreachable!("the last attempt returns")
+        let mut orphans = Vec::new();
+        if c.keep_going && failures.iter().all(|f| !neighbourhoods.nodes_of(f.point).is_empty()) {
+            for f in &failures {
+                let pairs = neighbourhoods.pairs(f.point);
+                let nearest = pairs.start + nearest_node(c, &neighbourhoods, f.point).expect("non-empty");
+                for k in pairs {
+                    value[k] = if k == nearest { 1.0 } else { 0.0 };
+                    gradient[k] = Vector3::zeros();
+                }
+                orphans.push(f.point);
+            }
+        }
+        if !failures.is_empty() && orphans.is_empty() {
+            // Under keep_going the run stops only for a point with no node at all: name it.
+            let stopping = failures.iter().position(|f| c.keep_going && neighbourhoods.nodes_of(f.point).is_empty());
+            return Err(failures.swap_remove(stopping.unwrap_or(0)));
+        }
+        Ok(Self {
+            neighbourhoods,
+            value,
+            gradient,
+            newton_iterations,
+            contact_fallbacks,
+            enlarged_neighbourhoods: enlarged,
+            orphans,
+            search_seconds,
+            lme_seconds,
+        })
     }
 
     /// LME values and gradients on given neighbourhoods; the points that failed (their values
@@ -325,13 +523,13 @@ impl ShapeFunctions {
     /// Nodes in the neighbourhood of a material point of another body (contact nodes).
     pub fn shared_nodes(&self, point_body: &[u32], node_body: &[u32], n_nodes: usize) -> Vec<bool> {
         let h = &self.neighbourhoods;
+        let contact: Vec<u32> = (0..h.point_offsets.len() - 1)
+            .into_par_iter()
+            .flat_map_iter(|p| h.nodes_of(p).iter().copied().filter(move |&a| node_body[a as usize] != point_body[p]))
+            .collect();
         let mut shared = vec![false; n_nodes];
-        for (p, body) in point_body.iter().enumerate().take(h.point_offsets.len() - 1) {
-            for &a in h.nodes_of(p) {
-                if node_body[a as usize] != *body {
-                    shared[a as usize] = true;
-                }
-            }
+        for a in contact {
+            shared[a as usize] = true;
         }
         shared
     }

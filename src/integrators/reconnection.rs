@@ -32,7 +32,7 @@ impl Simulation {
     /// `F_{p,r} = F_p`, masses `m_a = sum_p m_p N_a(x_p)`, the velocity transfer (keeping the
     /// nodal momenta and booking its change of kinetic energy in the energy-conserving
     /// target) and the forces `f_{k+1}`.
-    pub(crate) fn reconnect(&mut self, clock: &mut StageClock) -> Result<Reconnection, SolverError> {
+    pub fn reconnect(&mut self, clock: &mut StageClock) -> Result<Reconnection, SolverError> {
         let (kinetic_before, momentum_before, angular_before) = self.nodal_kinetics();
         self.shape = self.build_shape_functions()?;
         self.tangent_pattern = None;
@@ -81,7 +81,8 @@ impl Simulation {
             previous: Some(&self.shape.neighbourhoods),
         };
         let mut multiplier = std::mem::take(&mut self.points.multiplier);
-        let result = ShapeFunctions::reconnect(&connectivity, &self.settings.lme, &mut multiplier);
+        let result =
+            ShapeFunctions::reconnect_with(&connectivity, &self.settings.lme, &mut multiplier, Some(&mut self.verlet));
         self.points.multiplier = multiplier;
         result.map_err(|ShapeFunctionFailure { point, error }| {
             self.error(Some(point), format!("shape functions: {error}"))

@@ -8,6 +8,7 @@ use crate::case::{CaseError, LoadedCase, Mode, VelocityTransfer};
 use crate::diagnostics::{EnergyAccounts, Stage, StageClock, StageTimes, StepReport};
 use crate::kinematics::discretisation::Discretisation;
 use crate::kinematics::shape_functions::LmeSettings;
+use crate::kinematics::verlet_lists::{VerletLists, VERLET_SKIN};
 use crate::physics::boundary::Constraints;
 use crate::physics::fracture::{fail_points, Eigenerosion};
 use crate::simulation::{Settings, Simulation, SolverError};
@@ -27,12 +28,27 @@ impl Simulation {
     /// due.
     pub fn advance(&mut self) -> Result<StepReport, SolverError> {
         let mut clock = StageClock::start();
-        let size = self.step_size()?;
+        let mut size = self.step_size()?;
+        let mut distorted = 0;
+        if let Some(stiffness) = size.stiffness.as_ref().filter(|_| size.mass_scaled_nodes > 0) {
+            // Points too distorted for their nodes fail rather than hold the step down.
+            let points = self.distorted_points(stiffness, size.h);
+            if !points.is_empty() {
+                fail_points(&mut self.points, &points);
+                distorted = points.len();
+                self.distorted_total += distorted as u64;
+                self.update_forces_after_reconnection();
+                size = self.step_size()?;
+            }
+        }
+        for (peak, added) in self.peak_added_mass.iter_mut().zip(&size.added_mass) {
+            *peak = peak.max(*added);
+        }
         clock.book(Stage::Kinematics);
         let (kernel, energy) = self.integrate(&size, &mut clock)?;
         let committed = self.commit(kernel, energy.as_ref())?;
         clock.book(Stage::Kinematics);
-        let failures = self.check_failures(&committed.kept_going);
+        let failures = self.check_failures(&committed.kept_going) + distorted;
         clock.book(Stage::Fracture);
         let reconnect = self.reconnection_due();
         if (failures > 0 || !committed.kept_going.is_empty()) && !reconnect {
@@ -146,6 +162,7 @@ impl Simulation {
             body: d.node_body,
             position: d.node_position,
         };
+        let min_spacing = d.point_spacing.iter().map(|h| h.min()).fold(f64::INFINITY, f64::min);
         let mut sim = Self {
             settings,
             materials,
@@ -153,6 +170,7 @@ impl Simulation {
             nodes,
             points,
             shape: ShapeFunctions::default(),
+            verlet: VerletLists::new(VERLET_SKIN * min_spacing),
             constraints,
             step: 0,
             time: 0.0,
@@ -163,6 +181,8 @@ impl Simulation {
             last_transfer_blend: 1.0,
             kept_going_total: 0,
             melted_total: 0,
+            distorted_total: 0,
+            peak_added_mass: vec![0.0; case.bodies.len()],
             tangent_pattern: None,
             newton_residuals: Vec::new(),
             energy_target: None,

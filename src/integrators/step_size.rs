@@ -1,7 +1,8 @@
 //! The step size (METHOD.md section 4, "Step size bound"): the material points' `cfl` step,
-//! the nodal (Gershgorin) bound of the explicit scheme and the kick masses of the nodes that
-//! need more than their own.
+//! the nodal (Gershgorin) bound of the explicit scheme, the material points too distorted for
+//! their nodes to resolve, and the kick masses of the nodes that need more than their own.
 
+use crate::action::interpolation::ILL_CONDITIONED_GRADIENT_SUM;
 use crate::case::TimeStepRule;
 use crate::simulation::{Simulation, SolverError};
 use rayon::prelude::*;
@@ -13,7 +14,12 @@ pub const MIN_STEP_FRACTION: f64 = 1e-12;
 pub const NODAL_STEP_SAFETY: f64 = 0.9;
 /// The explicit step is never cut below this fraction of the material points' `cfl` step
 /// for the sake of a few nodes: those get a larger kick mass instead (see `step_size`).
-pub const NODAL_STEP_FLOOR: f64 = 0.25;
+/// It was a quarter until 2026-12-15, when the step sat at that floor for a third of the
+/// default case's steps (#18).
+pub const NODAL_STEP_FLOOR: f64 = 0.7;
+/// A point that holds at least this share of a node's Gershgorin row sum is that node's
+/// stiffness (see [`Simulation::distorted_points`]).
+pub const DOMINANT_SHARE: f64 = 0.5;
 
 /// The step size chosen by `Simulation::step_size`.
 pub struct StepSize {
@@ -23,6 +29,10 @@ pub struct StepSize {
     /// Explicit steps: the nodes' kick masses, when some node needs more than its own mass.
     pub kick_mass: Option<Vec<f64>>,
     pub mass_scaled_nodes: usize,
+    /// The mass the kick masses add, per body (kg).
+    pub added_mass: Vec<f64>,
+    /// Explicit steps with the nodal bound: the Gershgorin row sums `R_a`.
+    pub stiffness: Option<Vec<f64>>,
 }
 
 impl Simulation {
@@ -48,14 +58,47 @@ impl Simulation {
     pub fn nodal_stiffness(&self) -> Vec<f64> {
         let p = &self.points;
         let shape = &self.shape;
-        let h = &shape.neighbourhoods;
-        let row_sum: Vec<f64> = (0..p.len())
-            .into_par_iter()
-            .map(|i| if p.failed[i] { 0.0 } else { h.pairs(i).map(|k| shape.gradient[k].norm()).sum() })
-            .collect();
+        let row_sum: Vec<f64> = (0..p.len()).into_par_iter().map(|i| self.gradient_row_sum(i)).collect();
         shape.scatter(self.nodes.len(), |i, k| {
             p.mass[i] * p.wave_speed[i] * p.wave_speed[i] * shape.gradient[k].norm() * row_sum[i]
         })
+    }
+
+    /// `S_p = sum_b |grad N_b(x_p)|` of an unfailed material point (0 for a failed one).
+    fn gradient_row_sum(&self, p: usize) -> f64 {
+        let shape = &self.shape;
+        if self.points.failed[p] {
+            0.0
+        } else {
+            shape.neighbourhoods.pairs(p).map(|k| shape.gradient[k].norm()).sum()
+        }
+    }
+
+    /// The unfailed material points too distorted for their nodes to resolve: a point whose
+    /// max-ent gradients stay ill-conditioned (`S_p h_p > ILL_CONDITIONED_GRADIENT_SUM`, after
+    /// the reconnection grew its support) and that holds at least `DOMINANT_SHARE` of the row
+    /// sum of a node whose stable step is below `step`. Its nodes have been squeezed together
+    /// across it (principal stretches of 10.6 and 0.12 at a plastic strain of 3.5 in the default
+    /// case's shear ring): alone it held the step at 0.28 of the `cfl` step for the last 12 us
+    /// of the run, and no kick mass below a sizeable fraction of the body's would stabilise its
+    /// nodes. Explicit impact codes erode such cells on their time step; these points fail
+    /// the same way, and are counted (`distorted_points` of the summary) **(ours)**.
+    pub fn distorted_points(&self, stiffness: &[f64], step: f64) -> Vec<usize> {
+        let p = &self.points;
+        let shape = &self.shape;
+        let scale = (step / (2.0 * NODAL_STEP_SAFETY)).powi(2);
+        (0..p.len())
+            .into_par_iter()
+            .filter(|&i| {
+                let row_sum = self.gradient_row_sum(i);
+                row_sum * p.spacing[i].min() > ILL_CONDITIONED_GRADIENT_SUM
+                    && shape.neighbourhoods.pairs(i).any(|k| {
+                        let a = shape.neighbourhoods.pair_node[k] as usize;
+                        let own = p.mass[i] * p.wave_speed[i] * p.wave_speed[i] * shape.gradient[k].norm() * row_sum;
+                        stiffness[a] * scale > self.nodes.mass[a] && own >= DOMINANT_SHARE * stiffness[a]
+                    })
+            })
+            .collect()
     }
 
     /// The smallest nodal stable step `NODAL_STEP_SAFETY 2 sqrt(m_a / R_a)` of the row sums
@@ -109,9 +152,16 @@ impl Simulation {
             .as_ref()
             .map(|r| r.par_iter().zip(&self.nodes.mass).filter(|(r, m)| **r * scale > **m).count())
             .unwrap_or(0);
-        let kick_mass = stiffness
+        let kick_mass: Option<Vec<f64>> = stiffness
+            .as_ref()
             .filter(|_| mass_scaled_nodes > 0)
             .map(|r| r.par_iter().zip(&self.nodes.mass).map(|(r, m)| m.max(r * scale)).collect());
-        Ok(StepSize { h, limiting_point: limiting, kick_mass, mass_scaled_nodes })
+        let mut added_mass = vec![0.0; self.bodies.len()];
+        if let Some(kick) = &kick_mass {
+            for (b, body) in self.bodies.iter().enumerate() {
+                added_mass[b] = body.nodes.clone().map(|a| kick[a] - self.nodes.mass[a]).sum();
+            }
+        }
+        Ok(StepSize { h, limiting_point: limiting, kick_mass, mass_scaled_nodes, added_mass, stiffness })
     }
 }

@@ -160,40 +160,50 @@ impl Simulation {
     /// `sum_a [sum_b |P_ab|^2 / (2 M_ab) - |P_a|^2 / (2 m_a)]`, `M_ab` and `P_ab` the mass and
     /// momentum body `b` gives node `a` with the pairs' velocities `u(p, k)`.
     fn contact_loss(&self, shared: &[bool], u: &(impl Fn(usize, usize) -> Vector3<f64> + Sync)) -> f64 {
-        let n = self.nodes.len();
+        let h = &self.shape.neighbourhoods;
         let (mass, body) = (&self.points.mass, &self.points.body);
-        let mut by_body = Vec::new();
-        for b in 0..self.bodies.len() as u32 {
-            by_body.push(self.shape.scatter(n, |p, k| {
-                if body[p] == b {
-                    let w = mass[p] * self.shape.value[k];
-                    let v = u(p, k) * w;
-                    Vector4::new(w, v.x, v.y, v.z)
-                } else {
-                    Vector4::zeros()
-                }
-            }));
+        // Only the pairs at shared nodes count (the contact zone: a few percent of the pairs),
+        // gathered in point order and summed in that order: deterministic, and two full nodal
+        // scatters per body cheaper.
+        let pairs: Vec<(u32, u32)> = (0..self.points.len())
+            .into_par_iter()
+            .flat_map_iter(|p| {
+                h.pairs(p).filter(|&k| shared[h.pair_node[k] as usize]).map(move |k| (p as u32, k as u32))
+            })
+            .collect();
+        let n_bodies = self.bodies.len();
+        let mut slot = vec![u32::MAX; self.nodes.len()];
+        let mut gathered: Vec<Vector4<f64>> = Vec::new();
+        for &(p, k) in &pairs {
+            let (p, k) = (p as usize, k as usize);
+            let a = h.pair_node[k] as usize;
+            if slot[a] == u32::MAX {
+                slot[a] = (gathered.len() / n_bodies) as u32;
+                gathered.resize(gathered.len() + n_bodies, Vector4::zeros());
+            }
+            let w = mass[p] * self.shape.value[k];
+            let v = u(p, k) * w;
+            gathered[slot[a] as usize * n_bodies + body[p] as usize] += Vector4::new(w, v.x, v.y, v.z);
         }
-        deterministic_sum(n, |a| {
-            if !shared[a] {
-                return 0.0;
-            }
-            let (mut m, mut momentum, mut separate) = (0.0, Vector3::zeros(), 0.0);
-            for gathered in &by_body {
-                let g = gathered[a];
-                if g[0] > 0.0 {
-                    let pb = Vector3::new(g[1], g[2], g[3]);
-                    separate += 0.5 * pb.norm_squared() / g[0];
-                    m += g[0];
-                    momentum += pb;
+        gathered
+            .chunks(n_bodies)
+            .map(|by_body| {
+                let (mut m, mut momentum, mut separate) = (0.0, Vector3::zeros(), 0.0);
+                for g in by_body {
+                    if g[0] > 0.0 {
+                        let pb = Vector3::new(g[1], g[2], g[3]);
+                        separate += 0.5 * pb.norm_squared() / g[0];
+                        m += g[0];
+                        momentum += pb;
+                    }
                 }
-            }
-            if m > 0.0 {
-                separate - 0.5 * momentum.norm_squared() / m
-            } else {
-                0.0
-            }
-        })
+                if m > 0.0 {
+                    separate - 0.5 * momentum.norm_squared() / m
+                } else {
+                    0.0
+                }
+            })
+            .sum()
     }
 
     /// Nodal velocities on the new shape functions from the material points' velocities

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Layout version of `state.bin`.
-pub const FORMAT: u32 = 7;
+pub const FORMAT: u32 = 8;
 /// The checkpoint directory inside a run's output directory.
 pub const DIRECTORY: &str = "checkpoint";
 const FILE: &str = "state.bin";
@@ -57,6 +57,8 @@ pub struct SimulationState {
     pub last_transfer_blend: f64,
     pub kept_going_total: u64,
     pub melted_total: u64,
+    pub distorted_total: u64,
+    pub peak_added_mass: Vec<f64>,
     pub energy_target: Option<f64>,
     pub energy_root_failures: u64,
     pub nodes: Nodes,
@@ -104,6 +106,8 @@ impl SimulationState {
             last_transfer_blend: sim.last_transfer_blend,
             kept_going_total: sim.kept_going_total,
             melted_total: sim.melted_total,
+            distorted_total: sim.distorted_total,
+            peak_added_mass: sim.peak_added_mass.clone(),
             energy_target: sim.energy_target,
             energy_root_failures: sim.energy_root_failures,
             nodes: sim.nodes.clone(),
@@ -132,6 +136,8 @@ impl SimulationState {
         sim.last_transfer_blend = self.last_transfer_blend;
         sim.kept_going_total = self.kept_going_total;
         sim.melted_total = self.melted_total;
+        sim.distorted_total = self.distorted_total;
+        sim.peak_added_mass = self.peak_added_mass;
         sim.energy_target = self.energy_target;
         sim.energy_root_failures = self.energy_root_failures;
         sim.nodes = self.nodes;

@@ -5,3 +5,4 @@
 pub mod discretisation;
 pub mod neighbourhoods;
 pub mod shape_functions;
+pub mod verlet_lists;

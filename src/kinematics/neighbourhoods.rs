@@ -296,7 +296,7 @@ pub struct Neighbourhoods {
 }
 
 /// Material points per scatter chunk: fixed, so that sums do not depend on the thread count.
-pub const SCATTER_CHUNK: usize = 2048;
+pub const SCATTER_CHUNK: usize = 512;
 
 /// Consecutive material points and the range of nodes their neighbourhoods touch.
 #[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -321,7 +321,7 @@ impl NodePairs {
 }
 
 /// Material points per parallel chunk: large enough to amortise, small enough to balance.
-const CHUNK: usize = 256;
+pub(crate) const CHUNK: usize = 256;
 
 impl Neighbourhoods {
     /// Build from scratch with the chosen backend (in parallel over material points).
@@ -347,41 +347,21 @@ impl Neighbourhoods {
                 let mut counts = Vec::with_capacity(range.len());
                 let mut nodes = Vec::with_capacity(range.len() * 64);
                 for p in range {
-                    let own = query.point_body[p];
-                    let x = &query.point_position[p];
-                    let semi_axes = query.support[p];
-                    let inverse_axes = semi_axes.map(|s| 1.0 / s);
-                    let isotropic = semi_axes.x == semi_axes.y && semi_axes.y == semi_axes.z;
-                    let (s2, c2) = (semi_axes.x * semi_axes.x, query.contact_radius * query.contact_radius);
-                    let contact_axes = query.contact_axes.map(|axes| axes[p]);
-                    let contact_extent = contact_axes.unwrap_or(Vector3::repeat(query.contact_radius));
-                    // A hair wider than the support, so that rounding at its edge loses no node.
-                    let half_extent = semi_axes.sup(&contact_extent).map(|s| s * (1.0 + 1e-9));
-                    let bounding = semi_axes.max().max(contact_extent.max());
-                    let r2 = bounding * bounding;
-                    let keep = |a: u32, offset: &Vector3<f64>| {
-                        // The bounding sphere first: it spares most nodes of the box their body
-                        // lookup.
-                        let d2 = offset.norm_squared();
-                        d2 <= r2
-                            && if query.node_body[a as usize] != own {
-                                match contact_axes {
-                                    Some(axes) => (0..3).all(|i| offset[i].abs() <= axes[i]),
-                                    None => d2 <= c2,
-                                }
-                            } else if isotropic {
-                                d2 <= s2
-                            } else {
-                                offset.component_mul(&inverse_axes).norm_squared() <= 1.0
-                            }
-                    };
+                    let criterion = Criterion::of(query, p);
                     let before = nodes.len();
-                    index.in_box(x, &half_extent, keep, &mut nodes);
+                    let keep = |a: u32, offset: &Vector3<f64>| criterion.keeps(query.node_body[a as usize], offset);
+                    index.in_box(&query.point_position[p], &criterion.half_extent, keep, &mut nodes);
                     counts.push((nodes.len() - before) as u32);
                 }
                 (counts, nodes)
             })
             .collect();
+        Self::from_chunks(n_points, chunks)
+    }
+
+    /// The neighbourhoods of consecutive chunks of material points, each as (node counts per
+    /// point, nodes).
+    pub(crate) fn from_chunks(n_points: usize, chunks: Vec<(Vec<u32>, Vec<u32>)>) -> Self {
         let total: usize = chunks.iter().map(|c| c.1.len()).sum();
         let mut point_offsets = Vec::with_capacity(n_points + 1);
         let mut pair_node = Vec::with_capacity(total);
@@ -396,7 +376,7 @@ impl Neighbourhoods {
     }
 
     /// The neighbourhoods of given pairs (CSR), with their scatter chunks.
-    fn from_pairs(point_offsets: Vec<u32>, pair_node: Vec<u32>) -> Self {
+    pub fn from_pairs(point_offsets: Vec<u32>, pair_node: Vec<u32>) -> Self {
         let n_points = point_offsets.len() - 1;
         let chunks = (0..n_points.div_ceil(SCATTER_CHUNK))
             .map(|c| {
@@ -458,6 +438,77 @@ impl Neighbourhoods {
 
     pub fn pair_count(&self) -> usize {
         self.pair_node.len()
+    }
+}
+
+/// The neighbourhood criterion of one material point (see [`NeighbourQuery`]).
+pub(crate) struct Criterion {
+    own: u32,
+    inverse_axes: Vector3<f64>,
+    isotropic: bool,
+    /// Squared support radius (isotropic supports) and squared contact radius.
+    s2: f64,
+    c2: f64,
+    /// Squared radius of the sphere that bounds support and contact.
+    r2: f64,
+    contact_axes: Option<Vector3<f64>>,
+    /// Half-widths of the box the index scans.
+    pub(crate) half_extent: Vector3<f64>,
+}
+
+impl Criterion {
+    pub(crate) fn of(query: &NeighbourQuery, p: usize) -> Self {
+        let semi_axes = query.support[p];
+        let contact_axes = query.contact_axes.map(|axes| axes[p]);
+        let contact_extent = contact_axes.unwrap_or(Vector3::repeat(query.contact_radius));
+        let bounding = semi_axes.max().max(contact_extent.max());
+        Self {
+            own: query.point_body[p],
+            inverse_axes: semi_axes.map(|s| 1.0 / s),
+            isotropic: semi_axes.x == semi_axes.y && semi_axes.y == semi_axes.z,
+            s2: semi_axes.x * semi_axes.x,
+            c2: query.contact_radius * query.contact_radius,
+            r2: bounding * bounding,
+            contact_axes,
+            // A hair wider than the support, so that rounding at its edge loses no node.
+            half_extent: semi_axes.sup(&contact_extent).map(|s| s * (1.0 + 1e-9)),
+        }
+    }
+
+    /// Whether a node of body `body` at `offset` from the point is a neighbour.
+    #[inline]
+    pub(crate) fn keeps(&self, body: u32, offset: &Vector3<f64>) -> bool {
+        // The bounding sphere first: it spares most nodes of the box their body lookup.
+        let d2 = offset.norm_squared();
+        d2 <= self.r2
+            && if body != self.own {
+                match self.contact_axes {
+                    Some(axes) => (0..3).all(|i| offset[i].abs() <= axes[i]),
+                    None => d2 <= self.c2,
+                }
+            } else if self.isotropic {
+                d2 <= self.s2
+            } else {
+                offset.component_mul(&self.inverse_axes).norm_squared() <= 1.0
+            }
+    }
+}
+
+impl Neighbourhoods {
+    /// These neighbourhoods with each material point's nodes in increasing order: the order of
+    /// the sums over a point's nodes then depends on the set alone, not on how it was found
+    /// (a full search or the Verlet lists).
+    pub fn sorted_by_node(mut self) -> Self {
+        let offsets = &self.point_offsets;
+        let mut rest = self.pair_node.as_mut_slice();
+        let mut slices = Vec::with_capacity(offsets.len().saturating_sub(1));
+        for p in 0..offsets.len().saturating_sub(1) {
+            let (head, tail) = std::mem::take(&mut rest).split_at_mut((offsets[p + 1] - offsets[p]) as usize);
+            slices.push(head);
+            rest = tail;
+        }
+        slices.into_par_iter().with_min_len(CHUNK).for_each(|nodes| nodes.sort_unstable());
+        self
     }
 }
 
