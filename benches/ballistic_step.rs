@@ -7,7 +7,6 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use otm_var::case::LoadedCase;
-use otm_var::diagnostics::StageTimes;
 use otm_var::simulation::Simulation;
 use std::path::Path;
 
@@ -38,15 +37,7 @@ fn ballistic_step(c: &mut Criterion) {
     group.bench_function(format!("quarter_1.27mm_{level}"), |b| b.iter(|| sim.advance().unwrap()));
     group.finish();
     let steps = (sim.step - steps_before) as f64;
-    let t = StageTimes {
-        kinematics: sim.timings.kinematics - before.kinematics,
-        constitutive: sim.timings.constitutive - before.constitutive,
-        forces: sim.timings.forces - before.forces,
-        neighbourhoods: sim.timings.neighbourhoods - before.neighbourhoods,
-        shape_functions: sim.timings.shape_functions - before.shape_functions,
-        transfer: sim.timings.transfer - before.transfer,
-        fracture: sim.timings.fracture - before.fracture,
-    };
+    let t = sim.timings.since(&before);
     let per = |x: f64| 1e6 * x / (steps * points as f64);
     eprintln!(
         "{points} points, {} threads, {steps} steps to t = {:.2} us: {:.3} us per material-point-step (kinematics {:.3}, \

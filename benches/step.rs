@@ -6,7 +6,6 @@ mod common;
 
 use common::block_case;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use otm_var::diagnostics::StageTimes;
 use otm_var::simulation::Simulation;
 
 fn step(c: &mut Criterion) {
@@ -25,15 +24,7 @@ fn step(c: &mut Criterion) {
                 b.iter(|| sim.advance().unwrap())
             });
             let steps = (sim.step - steps_before) as f64;
-            let t = StageTimes {
-                kinematics: sim.timings.kinematics - before.kinematics,
-                constitutive: sim.timings.constitutive - before.constitutive,
-                forces: sim.timings.forces - before.forces,
-                neighbourhoods: sim.timings.neighbourhoods - before.neighbourhoods,
-                shape_functions: sim.timings.shape_functions - before.shape_functions,
-                transfer: sim.timings.transfer - before.transfer,
-                fracture: sim.timings.fracture - before.fracture,
-            };
+            let t = sim.timings.since(&before);
             let per = |x: f64| 1e6 * x / (steps * points as f64);
             let pairs = sim.shape.neighbourhoods.pair_count() as f64 / points as f64;
             eprintln!(

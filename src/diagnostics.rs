@@ -48,6 +48,19 @@ pub struct StageTimes {
 }
 
 impl StageTimes {
+    /// The time each stage took since `earlier` (a copy of these times taken then).
+    pub fn since(&self, earlier: &StageTimes) -> StageTimes {
+        StageTimes {
+            kinematics: self.kinematics - earlier.kinematics,
+            constitutive: self.constitutive - earlier.constitutive,
+            forces: self.forces - earlier.forces,
+            neighbourhoods: self.neighbourhoods - earlier.neighbourhoods,
+            shape_functions: self.shape_functions - earlier.shape_functions,
+            transfer: self.transfer - earlier.transfer,
+            fracture: self.fracture - earlier.fracture,
+        }
+    }
+
     pub fn total(&self) -> f64 {
         self.kinematics
             + self.constitutive

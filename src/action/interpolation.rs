@@ -153,7 +153,7 @@ fn nearest_node(c: &Connectivity, neighbourhoods: &Neighbourhoods, p: usize) -> 
 pub const ILL_CONDITIONED_GRADIENT_SUM: f64 = 8.0;
 
 /// `sum_a |grad N_a(x_p)|` of material point `p`.
-fn gradient_sum(neighbourhoods: &Neighbourhoods, gradient: &[Vector3<f64>], p: usize) -> f64 {
+pub(crate) fn gradient_sum(neighbourhoods: &Neighbourhoods, gradient: &[Vector3<f64>], p: usize) -> f64 {
     gradient[neighbourhoods.pairs(p)].iter().map(|g| g.norm()).sum()
 }
 
@@ -373,19 +373,7 @@ impl ShapeFunctions {
             if let Some(previous) = c.previous.filter(|n| n.point_offsets.len() == neighbourhoods.point_offsets.len()) {
                 let lme_start = std::time::Instant::now();
                 let points: Vec<usize> = failures.iter().map(|f| f.point).collect();
-                let mut point_offsets = vec![0u32];
-                let mut pair_node = Vec::new();
-                for &p in &points {
-                    let start = pair_node.len();
-                    pair_node.extend_from_slice(neighbourhoods.nodes_of(p));
-                    for &a in previous.nodes_of(p) {
-                        if !pair_node[start..].contains(&a) {
-                            pair_node.push(a);
-                        }
-                    }
-                    point_offsets.push(pair_node.len() as u32);
-                }
-                let sub = Neighbourhoods::from_pairs(point_offsets, pair_node);
+                let sub = neighbourhoods.with_nodes_of(previous, &points).restricted_to(&points);
                 let revision = Revision::evaluate(c, settings, sub, &points, multiplier);
                 for (i, &p) in points.iter().enumerate() {
                     multiplier[p] = revision.multiplier[i];

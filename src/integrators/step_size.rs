@@ -2,7 +2,7 @@
 //! the nodal (Gershgorin) bound of the explicit scheme, the material points too distorted for
 //! their nodes to resolve, and the kick masses of the nodes that need more than their own.
 
-use crate::action::interpolation::ILL_CONDITIONED_GRADIENT_SUM;
+use crate::action::interpolation::{gradient_sum, ILL_CONDITIONED_GRADIENT_SUM};
 use crate::case::TimeStepRule;
 use crate::simulation::{Simulation, SolverError};
 use rayon::prelude::*;
@@ -66,11 +66,10 @@ impl Simulation {
 
     /// `S_p = sum_b |grad N_b(x_p)|` of an unfailed material point (0 for a failed one).
     fn gradient_row_sum(&self, p: usize) -> f64 {
-        let shape = &self.shape;
         if self.points.failed[p] {
             0.0
         } else {
-            shape.neighbourhoods.pairs(p).map(|k| shape.gradient[k].norm()).sum()
+            gradient_sum(&self.shape.neighbourhoods, &self.shape.gradient, p)
         }
     }
 

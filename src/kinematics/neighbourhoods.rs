@@ -321,7 +321,7 @@ impl NodePairs {
 }
 
 /// Material points per parallel chunk: large enough to amortise, small enough to balance.
-pub(crate) const CHUNK: usize = 256;
+const CHUNK: usize = 256;
 
 impl Neighbourhoods {
     /// Build from scratch with the chosen backend (in parallel over material points).
@@ -339,6 +339,15 @@ impl Neighbourhoods {
 
     /// Build with a given index.
     pub fn build_with(query: &NeighbourQuery, index: &impl NodeIndex) -> Self {
+        Self::collect(query, |p, criterion, nodes| {
+            let keep = |a: u32, offset: &Vector3<f64>| criterion.keeps(query.node_body[a as usize], offset);
+            index.in_box(&query.point_position[p], &criterion.half_extent, keep, nodes);
+        })
+    }
+
+    /// The neighbourhoods `find(p, criterion of p, out)` appends for each material point of
+    /// `query`, in parallel over fixed chunks of points.
+    pub(crate) fn collect(query: &NeighbourQuery, find: impl Fn(usize, &Criterion, &mut Vec<u32>) + Sync) -> Self {
         let n_points = query.point_position.len();
         let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n_points.div_ceil(CHUNK))
             .into_par_iter()
@@ -347,21 +356,13 @@ impl Neighbourhoods {
                 let mut counts = Vec::with_capacity(range.len());
                 let mut nodes = Vec::with_capacity(range.len() * 64);
                 for p in range {
-                    let criterion = Criterion::of(query, p);
                     let before = nodes.len();
-                    let keep = |a: u32, offset: &Vector3<f64>| criterion.keeps(query.node_body[a as usize], offset);
-                    index.in_box(&query.point_position[p], &criterion.half_extent, keep, &mut nodes);
+                    find(p, &Criterion::of(query, p), &mut nodes);
                     counts.push((nodes.len() - before) as u32);
                 }
                 (counts, nodes)
             })
             .collect();
-        Self::from_chunks(n_points, chunks)
-    }
-
-    /// The neighbourhoods of consecutive chunks of material points, each as (node counts per
-    /// point, nodes).
-    pub(crate) fn from_chunks(n_points: usize, chunks: Vec<(Vec<u32>, Vec<u32>)>) -> Self {
         let total: usize = chunks.iter().map(|c| c.1.len()).sum();
         let mut point_offsets = Vec::with_capacity(n_points + 1);
         let mut pair_node = Vec::with_capacity(total);
@@ -371,6 +372,18 @@ impl Neighbourhoods {
                 point_offsets.push(point_offsets.last().unwrap() + n);
             }
             pair_node.extend(nodes);
+        }
+        Self::from_pairs(point_offsets, pair_node)
+    }
+
+    /// The neighbourhoods of `points` alone (point `i` of the result is `points[i]`).
+    pub fn restricted_to(&self, points: &[usize]) -> Self {
+        let mut point_offsets = Vec::with_capacity(points.len() + 1);
+        let mut pair_node = Vec::new();
+        point_offsets.push(0u32);
+        for &p in points {
+            pair_node.extend_from_slice(self.nodes_of(p));
+            point_offsets.push(pair_node.len() as u32);
         }
         Self::from_pairs(point_offsets, pair_node)
     }

@@ -2,7 +2,7 @@
 //! [`super::neighbourhoods`]: the same neighbourhoods at every reconnection, searched again
 //! only when the motion may have brought in a node the lists do not hold.
 
-use super::neighbourhoods::{Criterion, NeighbourQuery, Neighbourhoods, SearchBackend, CHUNK};
+use super::neighbourhoods::{NeighbourQuery, Neighbourhoods, SearchBackend};
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
@@ -80,25 +80,15 @@ impl VerletLists {
             self.builds += 1;
         }
         let lists = self.lists.as_ref().expect("built");
-        let n_points = query.point_position.len();
-        let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n_points.div_ceil(CHUNK))
-            .into_par_iter()
-            .map(|c| {
-                let range = c * CHUNK..((c + 1) * CHUNK).min(n_points);
-                let mut counts = Vec::with_capacity(range.len());
-                let mut nodes = Vec::with_capacity(range.len() * 48);
-                for p in range {
-                    let criterion = Criterion::of(query, p);
-                    let x = query.point_position[p];
-                    let before = nodes.len();
-                    nodes.extend(lists.nodes_of(p).iter().copied().filter(|&a| {
-                        criterion.keeps(query.node_body[a as usize], &(query.node_position[a as usize] - x))
-                    }));
-                    counts.push((nodes.len() - before) as u32);
-                }
-                (counts, nodes)
-            })
-            .collect();
-        Neighbourhoods::from_chunks(n_points, chunks)
+        Neighbourhoods::collect(query, |p, criterion, nodes| {
+            let x = query.point_position[p];
+            nodes.extend(
+                lists
+                    .nodes_of(p)
+                    .iter()
+                    .copied()
+                    .filter(|&a| criterion.keeps(query.node_body[a as usize], &(query.node_position[a as usize] - x))),
+            );
+        })
     }
 }
