@@ -38,26 +38,6 @@ const MAX_SUPPORT_ENLARGEMENTS: usize = 2;
 /// Material points per parallel task.
 const CHUNK: usize = 128;
 
-/// Split `data` (aligned with the pairs) into the pair ranges of consecutive point chunks.
-fn pair_chunks_mut<'a, T>(
-    offsets: &[u32],
-    mut data: &'a mut [T],
-    chunk: usize,
-) -> Vec<(std::ops::Range<usize>, &'a mut [T])> {
-    let n_points = offsets.len() - 1;
-    let mut out = Vec::with_capacity(n_points.div_ceil(chunk));
-    let mut start = 0;
-    while start < n_points {
-        let end = (start + chunk).min(n_points);
-        let len = (offsets[end] - offsets[start]) as usize;
-        let (head, tail) = std::mem::take(&mut data).split_at_mut(len);
-        out.push((start..end, head));
-        data = tail;
-        start = end;
-    }
-    out
-}
-
 /// Where the shape functions failed: the material point and why.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ShapeFunctionFailure {
@@ -225,6 +205,13 @@ impl Revision {
         gradient_sum(&self.neighbourhoods, &self.gradient, i)
     }
 
+    /// Replace this revision's functions of the `accepted` points (its own indices, increasing)
+    /// by those of `newer` (whose point `i` is `points[i]`).
+    fn replace(&mut self, newer: &Revision, points: &[usize], accepted: &[bool]) {
+        (self.neighbourhoods, self.value, self.gradient) =
+            newer.splice(&self.neighbourhoods, &self.value, &self.gradient, points, accepted);
+    }
+
     /// The neighbourhoods, values and gradients with those of the `accepted` points replaced.
     #[allow(clippy::type_complexity)]
     fn splice(
@@ -236,10 +223,14 @@ impl Revision {
         accepted: &[bool],
     ) -> (Neighbourhoods, Vec<f64>, Vec<Vector3<f64>>) {
         let n_points = neighbourhoods.point_offsets.len() - 1;
+        let replaced = points.iter().zip(accepted).enumerate().filter(|(_, (_, a))| **a);
+        let pairs = replaced.fold(neighbourhoods.pair_count(), |n, (i, (&p, _))| {
+            n + self.neighbourhoods.pairs(i).len() - neighbourhoods.pairs(p).len()
+        });
         let mut point_offsets = Vec::with_capacity(n_points + 1);
-        let mut pair_node = Vec::with_capacity(neighbourhoods.pair_count());
-        let mut new_value = Vec::with_capacity(value.len());
-        let mut new_gradient = Vec::with_capacity(gradient.len());
+        let mut pair_node = Vec::with_capacity(pairs);
+        let mut new_value = Vec::with_capacity(pairs);
+        let mut new_gradient = Vec::with_capacity(pairs);
         point_offsets.push(0u32);
         let mut next = points.iter().zip(accepted).enumerate().filter(|(_, (_, a))| **a).peekable();
         for p in 0..n_points {
@@ -313,79 +304,117 @@ impl ShapeFunctions {
             Self::evaluate_all(c, settings, &neighbourhoods, multiplier);
         let mut lme_seconds = lme_start.elapsed().as_secs_f64();
         let mut enlarged = 0;
-        for _ in 0..MAX_SUPPORT_ENLARGEMENTS {
-            let failing: Vec<usize> = failures.iter().map(|f| f.point).collect();
-            let ill = ill_conditioned(c, &neighbourhoods, &gradient, &failing);
-            if failing.is_empty() && ill.is_empty() {
-                break;
-            }
-            let mut points: Vec<usize> = failing.iter().chain(&ill).copied().collect();
-            points.sort_unstable();
-            enlarged += points.len();
-            let search_start = std::time::Instant::now();
-            let grown: Vec<Vector3<f64>> = points.iter().map(|&p| support[p] * SUPPORT_ENLARGEMENT).collect();
-            let contact: Option<Vec<Vector3<f64>>> =
-                contact_axes.as_ref().map(|axes| points.iter().map(|&p| axes[p]).collect());
-            let position: Vec<Vector3<f64>> = points.iter().map(|&p| c.point_position[p]).collect();
-            let body: Vec<u32> = points.iter().map(|&p| c.point_body[p]).collect();
-            let sub_query = NeighbourQuery {
-                point_position: &position,
-                point_body: &body,
-                support: &grown,
-                contact_axes: contact.as_deref(),
-                node_position: c.node_position,
-                node_body: c.node_body,
-                contact_radius: c.contact_radius,
-            };
-            let sub = Neighbourhoods::build(&sub_query, c.backend).sorted_by_node();
-            search_seconds += search_start.elapsed().as_secs_f64();
+        let failing: Vec<usize> = failures.iter().map(|f| f.point).collect();
+        let mut candidates: Vec<usize> =
+            failing.iter().chain(&ill_conditioned(c, &neighbourhoods, &gradient, &failing)).copied().collect();
+        candidates.sort_unstable();
+        if !candidates.is_empty() {
+            // Only the candidates' functions change below (a point that is neither failing
+            // nor ill-conditioned now is not after its neighbours' revision either): they are
+            // revised on a working set of their own and spliced into the whole once.
             let lme_start = std::time::Instant::now();
-            let revision = Revision::evaluate(c, settings, sub, &points, multiplier);
-            // A failing point takes its larger support whatever it gives; an ill-conditioned
-            // one only where it converged to smaller gradients.
-            let accepted: Vec<bool> = points
-                .iter()
-                .enumerate()
-                .map(|(i, &p)| {
-                    failing.binary_search(&p).is_ok()
-                        || (!revision.failed(p)
-                            && revision.gradient_sum(i) < gradient_sum(&neighbourhoods, &gradient, p))
-                })
-                .collect();
-            for (i, &p) in points.iter().enumerate() {
-                if accepted[i] {
-                    support[p] = grown[i];
-                    multiplier[p] = revision.multiplier[i];
-                }
-            }
-            newton_iterations += revision.newton_iterations;
-            contact_fallbacks += revision.contact_fallbacks;
-            failures.retain(|f| points.binary_search(&f.point).is_err());
-            failures.extend(revision.failures.iter().filter(|f| failing.binary_search(&f.point).is_ok()).cloned());
-            failures.sort_unstable_by_key(|f| f.point);
-            (neighbourhoods, value, gradient) = revision.splice(&neighbourhoods, &value, &gradient, &points, &accepted);
+            let mut work = Revision {
+                neighbourhoods: neighbourhoods.restricted_to(&candidates),
+                value: candidates.iter().flat_map(|&p| &value[neighbourhoods.pairs(p)]).copied().collect(),
+                gradient: candidates.iter().flat_map(|&p| &gradient[neighbourhoods.pairs(p)]).copied().collect(),
+                multiplier: Vec::new(),
+                newton_iterations: 0,
+                contact_fallbacks: 0,
+                failures: std::mem::take(&mut failures),
+            };
+            let local = |p: usize| candidates.binary_search(&p).expect("a candidate");
             lme_seconds += lme_start.elapsed().as_secs_f64();
-        }
-        if !failures.is_empty() {
-            // Nodes that moved apart (a stretched fragment, a crack's lip) can leave a point
-            // outside the hull of every node within its grown support; its previous nodes
-            // still enclose it, so they join its neighbourhood **(ours)**.
-            if let Some(previous) = c.previous.filter(|n| n.point_offsets.len() == neighbourhoods.point_offsets.len()) {
+            for _ in 0..MAX_SUPPORT_ENLARGEMENTS {
+                let failing: Vec<usize> = work.failures.iter().map(|f| f.point).collect();
+                let points: Vec<usize> = candidates
+                    .iter()
+                    .enumerate()
+                    .filter(|&(i, &p)| {
+                        failing.binary_search(&p).is_ok()
+                            || (!c.point_failed[p]
+                                && work.gradient_sum(i) * c.point_spacing[p].min() > ILL_CONDITIONED_GRADIENT_SUM)
+                    })
+                    .map(|(_, &p)| p)
+                    .collect();
+                if points.is_empty() {
+                    break;
+                }
+                enlarged += points.len();
+                let search_start = std::time::Instant::now();
+                let grown: Vec<Vector3<f64>> = points.iter().map(|&p| support[p] * SUPPORT_ENLARGEMENT).collect();
+                let contact: Option<Vec<Vector3<f64>>> =
+                    contact_axes.as_ref().map(|axes| points.iter().map(|&p| axes[p]).collect());
+                let position: Vec<Vector3<f64>> = points.iter().map(|&p| c.point_position[p]).collect();
+                let body: Vec<u32> = points.iter().map(|&p| c.point_body[p]).collect();
+                let sub_query = NeighbourQuery {
+                    point_position: &position,
+                    point_body: &body,
+                    support: &grown,
+                    contact_axes: contact.as_deref(),
+                    node_position: c.node_position,
+                    node_body: c.node_body,
+                    contact_radius: c.contact_radius,
+                };
+                let sub = Neighbourhoods::build(&sub_query, c.backend).sorted_by_node();
+                search_seconds += search_start.elapsed().as_secs_f64();
                 let lme_start = std::time::Instant::now();
-                let points: Vec<usize> = failures.iter().map(|f| f.point).collect();
-                let sub = neighbourhoods.with_nodes_of(previous, &points).restricted_to(&points);
                 let revision = Revision::evaluate(c, settings, sub, &points, multiplier);
+                // A failing point takes its larger support whatever it gives; an ill-conditioned
+                // one only where it converged to smaller gradients.
+                let accepted: Vec<bool> = points
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &p)| {
+                        failing.binary_search(&p).is_ok()
+                            || (!revision.failed(p) && revision.gradient_sum(i) < work.gradient_sum(local(p)))
+                    })
+                    .collect();
                 for (i, &p) in points.iter().enumerate() {
-                    multiplier[p] = revision.multiplier[i];
+                    if accepted[i] {
+                        support[p] = grown[i];
+                        multiplier[p] = revision.multiplier[i];
+                    }
                 }
                 newton_iterations += revision.newton_iterations;
                 contact_fallbacks += revision.contact_fallbacks;
-                failures.clone_from(&revision.failures);
-                let accepted = vec![true; points.len()];
-                (neighbourhoods, value, gradient) =
-                    revision.splice(&neighbourhoods, &value, &gradient, &points, &accepted);
+                work.failures.retain(|f| points.binary_search(&f.point).is_err());
+                work.failures
+                    .extend(revision.failures.iter().filter(|f| failing.binary_search(&f.point).is_ok()).cloned());
+                work.failures.sort_unstable_by_key(|f| f.point);
+                let local_points: Vec<usize> = points.iter().map(|&p| local(p)).collect();
+                work.replace(&revision, &local_points, &accepted);
                 lme_seconds += lme_start.elapsed().as_secs_f64();
             }
+            if !work.failures.is_empty() {
+                // Nodes that moved apart (a stretched fragment, a crack's lip) can leave a point
+                // outside the hull of every node within its grown support; its previous nodes
+                // still enclose it, so they join its neighbourhood **(ours)**.
+                if let Some(previous) =
+                    c.previous.filter(|n| n.point_offsets.len() == neighbourhoods.point_offsets.len())
+                {
+                    let lme_start = std::time::Instant::now();
+                    let points: Vec<usize> = work.failures.iter().map(|f| f.point).collect();
+                    let local_points: Vec<usize> = points.iter().map(|&p| local(p)).collect();
+                    let sub = work
+                        .neighbourhoods
+                        .with_nodes_of(&previous.restricted_to(&candidates), &local_points)
+                        .restricted_to(&local_points);
+                    let revision = Revision::evaluate(c, settings, sub, &points, multiplier);
+                    for (i, &p) in points.iter().enumerate() {
+                        multiplier[p] = revision.multiplier[i];
+                    }
+                    newton_iterations += revision.newton_iterations;
+                    contact_fallbacks += revision.contact_fallbacks;
+                    work.failures.clone_from(&revision.failures);
+                    work.replace(&revision, &local_points, &vec![true; points.len()]);
+                    lme_seconds += lme_start.elapsed().as_secs_f64();
+                }
+            }
+            let lme_start = std::time::Instant::now();
+            failures = std::mem::take(&mut work.failures);
+            (neighbourhoods, value, gradient) =
+                work.splice(&neighbourhoods, &value, &gradient, &candidates, &vec![true; candidates.len()]);
+            lme_seconds += lme_start.elapsed().as_secs_f64();
         }
         let mut orphans = Vec::new();
         if c.keep_going && failures.iter().all(|f| !neighbourhoods.nodes_of(f.point).is_empty()) {
@@ -430,8 +459,8 @@ impl ShapeFunctions {
         let mut value = vec![0.0; pairs];
         let mut gradient = vec![Vector3::zeros(); pairs];
         let offsets = &neighbourhoods.point_offsets;
-        let value_chunks = pair_chunks_mut(offsets, &mut value, CHUNK);
-        let gradient_chunks = pair_chunks_mut(offsets, &mut gradient, CHUNK);
+        let value_chunks = neighbourhoods.pair_chunks_mut(&mut value, CHUNK);
+        let gradient_chunks = neighbourhoods.pair_chunks_mut(&mut gradient, CHUNK);
         let multiplier_chunks: Vec<&mut [Vector3<f64>]> = multiplier.chunks_mut(CHUNK).collect();
         let results: Vec<(usize, usize, Vec<ShapeFunctionFailure>)> = value_chunks
             .into_par_iter()

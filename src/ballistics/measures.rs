@@ -113,16 +113,52 @@ pub struct Fragments {
     pub main: u32,
 }
 
+/// The pairs of points of a body that [`fragments`] may join: closer than
+/// `LINK_FRACTION (|h_p|_inf + |h_q|_inf)` in the reference configuration, found once (the
+/// reference configuration does not change; the search with the coarsest cell's reach is the
+/// costly part).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReferenceLinks {
+    range: Range<usize>,
+    /// Local indices `(i, j)`, `i < j`, and their reference distance.
+    pairs: Vec<(u32, u32, f64)>,
+}
+
+impl ReferenceLinks {
+    pub fn of(points: &MaterialPoints, range: Range<usize>) -> Self {
+        let extent = |p: usize| points.spacing[p].max();
+        let reference: Vec<Vector3<f64>> = range.clone().map(|p| points.reference_position[p]).collect();
+        let finest = range.clone().map(extent).fold(f64::INFINITY, f64::min);
+        let largest = range.clone().map(extent).fold(0.0, f64::max);
+        let index = CellList::new(&reference, finest.max(1e-300));
+        let mut pairs = Vec::new();
+        let mut found = Vec::new();
+        for (i, x) in reference.iter().enumerate() {
+            let p = range.start + i;
+            found.clear();
+            index.within(x, LINK_FRACTION * (extent(p) + largest), &mut found);
+            for &(j, d2) in &found {
+                let reach = LINK_FRACTION * (extent(p) + extent(range.start + j as usize));
+                if j as usize > i && d2 <= reach * reach {
+                    pairs.push((i as u32, j, d2.sqrt()));
+                }
+            }
+        }
+        Self { range, pairs }
+    }
+}
+
 /// Split the unfailed points of `range` into connected pieces: points are joined when closer
 /// than `LINK_FRACTION (|h_p|_inf + |h_q|_inf)` in the reference configuration and not
 /// stretched to more than `LINK_STRETCH` times that distance now; failed points join nothing.
 pub fn fragments(points: &MaterialPoints, range: Range<usize>) -> Fragments {
+    fragments_linked(points, &ReferenceLinks::of(points, range))
+}
+
+/// [`fragments`] on links found before.
+pub fn fragments_linked(points: &MaterialPoints, links: &ReferenceLinks) -> Fragments {
+    let range = links.range.clone();
     let n = range.len();
-    let extent = |p: usize| points.spacing[p].max();
-    let reference: Vec<Vector3<f64>> = range.clone().map(|p| points.reference_position[p]).collect();
-    let finest = range.clone().map(extent).fold(f64::INFINITY, f64::min);
-    let largest = range.clone().map(extent).fold(0.0, f64::max);
-    let index = CellList::new(&reference, finest.max(1e-300));
     let mut parent: Vec<u32> = (0..n as u32).collect();
     fn root(parent: &mut [u32], mut i: u32) -> u32 {
         while parent[i as usize] != i {
@@ -131,32 +167,19 @@ pub fn fragments(points: &MaterialPoints, range: Range<usize>) -> Fragments {
         }
         i
     }
-    let mut found = Vec::new();
-    for (i, x) in reference.iter().enumerate() {
-        let p = range.start + i;
-        if points.failed[p] {
+    for &(i, j, distance) in &links.pairs {
+        let (p, q) = (range.start + i as usize, range.start + j as usize);
+        if points.failed[p] || points.failed[q] {
             continue;
         }
-        found.clear();
-        index.within(x, LINK_FRACTION * (extent(p) + largest), &mut found);
-        for &(j, d2) in &found {
-            let q = range.start + j as usize;
-            if j as usize <= i || points.failed[q] {
-                continue;
-            }
-            let reach = LINK_FRACTION * (extent(p) + extent(q));
-            if d2 > reach * reach {
-                continue;
-            }
-            let now = (points.position[p] - points.position[q]).norm();
-            if now > LINK_STRETCH * d2.sqrt() {
-                continue;
-            }
-            let (a, b) = (root(&mut parent, i as u32), root(&mut parent, j));
-            if a != b {
-                // The lower root wins: the labelling depends on the points alone.
-                parent[a.max(b) as usize] = a.min(b);
-            }
+        let now = (points.position[p] - points.position[q]).norm();
+        if now > LINK_STRETCH * distance {
+            continue;
+        }
+        let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+        if a != b {
+            // The lower root wins: the labelling depends on the points alone.
+            parent[a.max(b) as usize] = a.min(b);
         }
     }
     let mut label = vec![u32::MAX; n];
@@ -328,6 +351,10 @@ pub struct BallisticMonitor {
     pub peak_temperature: f64,
     pub peak_temperature_position: Vector3<f64>,
     pub peak_temperature_time: f64,
+    /// The plate's reference links, for its fragments (found at the first look that needs
+    /// them; not checkpointed).
+    #[serde(skip)]
+    links: std::sync::OnceLock<ReferenceLinks>,
 }
 
 impl BallisticMonitor {
@@ -341,9 +368,14 @@ impl BallisticMonitor {
             peak_temperature: f64::NEG_INFINITY,
             peak_temperature_position: Vector3::zeros(),
             peak_temperature_time: sim.time,
+            links: std::sync::OnceLock::new(),
         };
         m.observe(sim);
         Some(m)
+    }
+
+    fn plate_links(&self, sim: &Simulation) -> &ReferenceLinks {
+        self.links.get_or_init(|| ReferenceLinks::of(&sim.points, sim.bodies[self.geometry.plate].points.clone()))
     }
 
     /// Look at the state (every [`CHECK_INTERVAL`]); `true` once the outcome is settled.
@@ -407,7 +439,7 @@ impl BallisticMonitor {
             return false;
         }
         let plate = sim.bodies[g.plate].points.clone();
-        let f = fragments(points, plate.clone());
+        let f = fragments_linked(points, self.plate_links(sim));
         // The window is four projectile radii: half of it is one diameter.
         let behind = g.rear_face + 0.5 * g.window;
         let main: Vec<Vector3<f64>> = f
@@ -444,7 +476,7 @@ impl BallisticMonitor {
         let g = &self.geometry;
         let points = &sim.points;
         let plate = sim.bodies[g.plate].points.clone();
-        let f = fragments(points, plate.clone());
+        let f = fragments_linked(points, self.plate_links(sim));
         let v = axial_velocity(points, sim.bodies[g.projectile].points.clone(), &g.axis);
         let (perforated, outcome, time) = match self.verdict {
             Verdict::Perforated(t) => (true, "perforated", Some(t)),

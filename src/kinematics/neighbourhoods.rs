@@ -428,6 +428,28 @@ impl Neighbourhoods {
         Self::from_pairs(point_offsets, pair_node)
     }
 
+    /// `data` (aligned with the pairs) split into the pair ranges of consecutive chunks of
+    /// `chunk` material points, each with its points.
+    pub fn pair_chunks_mut<'a, T>(
+        &self,
+        mut data: &'a mut [T],
+        chunk: usize,
+    ) -> Vec<(std::ops::Range<usize>, &'a mut [T])> {
+        let offsets = &self.point_offsets;
+        let n_points = offsets.len() - 1;
+        let mut out = Vec::with_capacity(n_points.div_ceil(chunk));
+        let mut start = 0;
+        while start < n_points {
+            let end = (start + chunk).min(n_points);
+            let len = (offsets[end] - offsets[start]) as usize;
+            let (head, tail) = std::mem::take(&mut data).split_at_mut(len);
+            out.push((start..end, head));
+            data = tail;
+            start = end;
+        }
+        out
+    }
+
     /// Pair indices of material point `p`.
     pub fn pairs(&self, p: usize) -> std::ops::Range<usize> {
         self.point_offsets[p] as usize..self.point_offsets[p + 1] as usize
