@@ -84,43 +84,84 @@ pub struct LmeReport {
     pub residual: f64,
 }
 
-/// Scaled dual quantities at one `mu`: `log Z`, the values `N_a`, `r = sum N_a y_a`.
+/// The dual at one `mu` (scaled coordinates): `log Z`, `r = sum N_a y_a`, the Hessian
+/// `J = sum N_a (y_a - r)(y_a - r)^T` and `1 / z`, with `N_a = w_a / z` for the weights `w_a`
+/// written to the caller's buffer.
 struct Dual<const D: usize> {
     log_z: f64,
     residual: SVector<f64, D>,
+    hessian: SMatrix<f64, D, D>,
+    inv_z: f64,
 }
 
-/// Evaluate `log Z`, `N_a` (into `values`) and `r` at multiplier `mu` (scaled coordinates).
-fn dual<const D: usize>(y: &[SVector<f64, D>], gamma: f64, mu: &SVector<f64, D>, values: &mut [f64]) -> Dual<D> {
-    let mut max_exponent = f64::NEG_INFINITY;
-    for (ya, v) in y.iter().zip(values.iter_mut()) {
-        *v = -gamma * ya.norm_squared() + mu.dot(ya);
-        max_exponent = max_exponent.max(*v);
+/// The neighbourhood of one evaluation in scaled coordinates: the offsets `y_a`, the exponents'
+/// `mu`-free part `-gamma |y_a|^2` and `max_a |y_a|`.
+struct Scaled<'a, const D: usize> {
+    y: &'a [SVector<f64, D>],
+    base: &'a [f64],
+    y_max: f64,
+}
+
+/// Below this `|r - c|^2 / tr J` the Hessian summed about the centre `c` is kept; above it the
+/// cancellation in `M - (r - c)(r - c)^T` could matter and `J` is summed again about `r`.
+const CENTRED_ENOUGH: f64 = 1e-2;
+
+/// Below this `z` the weights are summed again with the largest exponent as the shift: far
+/// below it, the weights of the farthest nodes would be subnormal numbers (a nodal mass of
+/// 2e-319 kg, whose inverse overflows, came of one).
+const SMALLEST_SUM: f64 = 1e-20;
+
+/// One pass over the nodes: the weights `w_a = exp(-gamma |y_a|^2 + mu . y_a - s)` (into
+/// `weights`), `z = sum w_a`, and the first and second moments about the centre `c` (the last
+/// iterate's residual, near the new one: no cancellation), from which `r` and `J` follow. The
+/// shift `s = |mu| max |y_a|` bounds every exponent (so no weight overflows) without a pass
+/// of its own; should the bound be far above the largest exponent (`z < SMALLEST_SUM`), the
+/// pass is repeated with the largest exponent as the shift.
+fn dual<const D: usize>(n: &Scaled<D>, mu: &SVector<f64, D>, centre: &SVector<f64, D>, weights: &mut [f64]) -> Dual<D> {
+    let mut shift = mu.norm() * n.y_max;
+    let mut z = moments(n, mu, centre, shift, weights);
+    if !(z.0 > SMALLEST_SUM && z.0.is_finite()) {
+        shift = n.y.iter().zip(n.base).map(|(ya, b)| b + mu.dot(ya)).fold(f64::NEG_INFINITY, f64::max);
+        z = moments(n, mu, centre, shift, weights);
     }
-    let mut z = 0.0;
-    let mut weighted = SVector::<f64, D>::zeros();
-    for (ya, v) in y.iter().zip(values.iter_mut()) {
-        *v = (*v - max_exponent).exp();
-        z += *v;
-        weighted += ya * *v;
-    }
+    let (z, first, second) = z;
     let inv_z = 1.0 / z;
-    for v in values.iter_mut() {
-        *v *= inv_z;
+    let m = first * inv_z;
+    let residual = centre + m;
+    let mut hessian = second * inv_z - m * m.transpose();
+    if m.norm_squared() > CENTRED_ENOUGH * hessian.trace().abs() {
+        hessian = SMatrix::zeros();
+        for (ya, &w) in n.y.iter().zip(weights.iter()) {
+            let d = ya - residual;
+            hessian += (d * (w * inv_z)) * d.transpose();
+        }
     }
-    Dual { log_z: max_exponent + z.ln(), residual: weighted * inv_z }
+    Dual { log_z: shift + z.ln(), residual, hessian, inv_z }
 }
 
-/// `J = sum N_a y_a y_a^T - r r^T` (scaled), summed in the centred form
-/// `sum N_a (y_a - r)(y_a - r)^T`: equal since `sum N_a = 1`, but free of the cancellation
-/// that makes the plain form indefinite when one node dominates.
-fn dual_hessian<const D: usize>(y: &[SVector<f64, D>], values: &[f64], r: &SVector<f64, D>) -> SMatrix<f64, D, D> {
-    let mut j = SMatrix::<f64, D, D>::zeros();
-    for (ya, &n) in y.iter().zip(values) {
-        let d = ya - r;
-        j += (d * n) * d.transpose();
+/// `z`, `sum w_a (y_a - c)` and `sum w_a (y_a - c)(y_a - c)^T` at shift `s`.
+fn moments<const D: usize>(
+    n: &Scaled<D>,
+    mu: &SVector<f64, D>,
+    centre: &SVector<f64, D>,
+    shift: f64,
+    weights: &mut [f64],
+) -> (f64, SVector<f64, D>, SMatrix<f64, D, D>) {
+    let mut z = 0.0;
+    let mut first = SVector::<f64, D>::zeros();
+    let mut second = SMatrix::<f64, D, D>::zeros();
+    // Two loops: the call to `exp` would spill the moments' accumulators at every node.
+    for ((ya, b), w) in n.y.iter().zip(n.base).zip(weights.iter_mut()) {
+        *w = (b + mu.dot(ya) - shift).exp();
     }
-    j
+    for (ya, &w) in n.y.iter().zip(weights.iter()) {
+        z += w;
+        let d = ya - centre;
+        let wd = d * w;
+        first += wd;
+        second += wd * d.transpose();
+    }
+    (z, first, second)
 }
 
 /// Inverse of a symmetric positive semi-definite `J`, shifted by a multiple of its trace when
@@ -129,23 +170,67 @@ fn regularised_inverse<const D: usize>(j: &SMatrix<f64, D, D>) -> SMatrix<f64, D
     let scale = j.trace().abs().max(f64::MIN_POSITIVE);
     let mut shift = 0.0;
     for _ in 0..12 {
-        let shifted = j + SMatrix::<f64, D, D>::identity() * shift;
-        if let Some(chol) = shifted.cholesky() {
-            // A Cholesky that "succeeds" with a negligible pivot still gives garbage.
-            let min_pivot = (0..D).map(|i| chol.l_dirty()[(i, i)]).fold(f64::INFINITY, f64::min);
-            if min_pivot * min_pivot > 1e-14 * scale {
-                return chol.inverse();
-            }
+        if let Some(inverse) = ldlt_inverse(&(j + SMatrix::<f64, D, D>::identity() * shift), 1e-14 * scale) {
+            return inverse;
         }
         shift = if shift == 0.0 { 1e-12 * scale } else { shift * 100.0 };
     }
     SMatrix::<f64, D, D>::identity() / scale
 }
 
+/// `A^{-1}` of a symmetric matrix from its `L D L^T` factors, written out for the small
+/// sizes (nalgebra's Cholesky inverse cost more than the dual's pass over the nodes, and its
+/// cofactor inverse loses the small eigenvalues of a nearly singular `J`); `None` unless
+/// every pivot exceeds `smallest` (a factorisation that "succeeds" with a negligible pivot
+/// still gives garbage).
+fn ldlt_inverse<const D: usize>(a: &SMatrix<f64, D, D>, smallest: f64) -> Option<SMatrix<f64, D, D>> {
+    let mut l = SMatrix::<f64, D, D>::identity();
+    let mut d = SVector::<f64, D>::zeros();
+    for i in 0..D {
+        let mut di = a[(i, i)];
+        for k in 0..i {
+            di -= l[(i, k)] * l[(i, k)] * d[k];
+        }
+        if !(di > smallest) {
+            return None;
+        }
+        d[i] = di;
+        for r in i + 1..D {
+            let mut v = a[(r, i)];
+            for k in 0..i {
+                v -= l[(r, k)] * l[(i, k)] * d[k];
+            }
+            l[(r, i)] = v / di;
+        }
+    }
+    // L^{-1} by forward substitution (unit lower triangular), then A^{-1} = L^{-T} D^{-1} L^{-1}.
+    let mut l_inv = SMatrix::<f64, D, D>::identity();
+    for c in 0..D {
+        for r in c + 1..D {
+            let mut v = -l[(r, c)];
+            for k in c + 1..r {
+                v -= l[(r, k)] * l_inv[(k, c)];
+            }
+            l_inv[(r, c)] = v;
+        }
+    }
+    let mut inverse = SMatrix::<f64, D, D>::zeros();
+    for r in 0..D {
+        for c in 0..=r {
+            let v: f64 = (r.max(c)..D).map(|k| l_inv[(k, r)] * l_inv[(k, c)] / d[k]).sum();
+            inverse[(r, c)] = v;
+            inverse[(c, r)] = v;
+        }
+    }
+    Some(inverse)
+}
+
 /// Reusable buffers of [`evaluate`] (one per thread).
 #[derive(Clone, Debug, Default)]
 pub struct LmeScratch<const D: usize> {
     offsets: Vec<SVector<f64, D>>,
+    base: Vec<f64>,
+    current: Vec<f64>,
     trial: Vec<f64>,
     extended: Vec<f64>,
 }
@@ -197,24 +282,30 @@ fn evaluate_from<const D: usize>(
         return Err(LmeError::NoNodes);
     }
     let inv_h = spacing.map(|h| 1.0 / h);
-    let LmeScratch { offsets, trial: trial_values, extended: extended_values } = scratch;
+    let gamma = settings.gamma;
+    let LmeScratch { offsets, base, current: current_weights, trial: trial_weights, extended: extended_weights } =
+        scratch;
     offsets.clear();
     offsets.extend(nodes.iter().map(|xa| (x - xa).component_mul(&inv_h)));
-    trial_values.resize(nodes.len(), 0.0);
-    extended_values.resize(nodes.len(), 0.0);
-    let y = offsets.as_slice();
-    let gamma = settings.gamma;
+    base.clear();
+    base.extend(offsets.iter().map(|ya| -gamma * ya.norm_squared()));
+    let y_max = offsets.iter().map(|ya| ya.norm_squared()).fold(0.0, f64::max).sqrt();
+    for buffer in [&mut *current_weights, &mut *trial_weights, &mut *extended_weights] {
+        buffer.resize(nodes.len(), 0.0);
+    }
+    let n = Scaled { y: offsets, base, y_max };
+    let zero = SVector::<f64, D>::zeros();
 
     // A poor warm start (the neighbourhood changed a lot) that is worse than a cold one is
     // dropped; a good one is kept without looking further.
     let mut mu = *multiplier;
-    let mut current = dual(y, gamma, &mu, values);
-    if mu != SVector::<f64, D>::zeros() && current.residual.norm() > 1e-2 {
-        let cold = dual(y, gamma, &SVector::<f64, D>::zeros(), trial_values);
+    let mut current = dual(&n, &mu, &zero, current_weights);
+    if mu != zero && current.residual.norm() > 1e-2 {
+        let cold = dual(&n, &zero, &zero, trial_weights);
         if cold.log_z < current.log_z {
-            mu = SVector::zeros();
+            mu = zero;
             current = cold;
-            values.copy_from_slice(trial_values);
+            std::mem::swap(current_weights, trial_weights);
         }
     }
     let mut iterations = 0;
@@ -223,13 +314,15 @@ fn evaluate_from<const D: usize>(
             return Err(LmeError::NotConverged { residual: current.residual.norm(), iterations });
         }
         iterations += 1;
-        let j = dual_hessian(y, values, &current.residual);
-        let mut direction = -(regularised_inverse(&j) * current.residual);
+        let mut direction = -(regularised_inverse(&current.hessian) * current.residual);
         // Trust region: no step changes any exponent by more than MAX_EXPONENT_CHANGE. Where
         // J is nearly singular (large gamma: one node dominates) the raw Newton step is huge.
-        let exponent_change = y.iter().map(|ya| direction.dot(ya).abs()).fold(0.0, f64::max);
-        if exponent_change > MAX_EXPONENT_CHANGE {
-            direction *= MAX_EXPONENT_CHANGE / exponent_change;
+        // `|d| max |y_a|` bounds the change; only above the limit is it found exactly.
+        if direction.norm() * y_max > MAX_EXPONENT_CHANGE {
+            let exponent_change = n.y.iter().map(|ya| direction.dot(ya).abs()).fold(0.0, f64::max);
+            if exponent_change > MAX_EXPONENT_CHANGE {
+                direction *= MAX_EXPONENT_CHANGE / exponent_change;
+            }
         }
         let slope = current.residual.dot(&direction);
         if slope >= 0.0 {
@@ -239,7 +332,7 @@ fn evaluate_from<const D: usize>(
         let mut alpha = 1.0;
         let mut trial;
         loop {
-            trial = dual(y, gamma, &(mu + direction * alpha), trial_values);
+            trial = dual(&n, &(mu + direction * alpha), &current.residual, trial_weights);
             let armijo = trial.log_z <= current.log_z + 1e-4 * alpha * slope;
             // Near the minimum the decrease of log Z (|r|^2/2) drowns in its round-off: then a
             // step that does not raise log Z beyond round-off and reduces |r| is taken.
@@ -258,11 +351,11 @@ fn evaluate_from<const D: usize>(
         // while the dual keeps falling.
         if alpha == 1.0 && current.log_z - trial.log_z > 0.75 * (-slope) {
             for _ in 0..40 {
-                let candidate = dual(y, gamma, &(mu + direction * (2.0 * alpha)), extended_values);
+                let candidate = dual(&n, &(mu + direction * (2.0 * alpha)), &current.residual, extended_weights);
                 if candidate.log_z < trial.log_z {
                     alpha *= 2.0;
                     trial = candidate;
-                    std::mem::swap(trial_values, extended_values);
+                    std::mem::swap(trial_weights, extended_weights);
                 } else {
                     break;
                 }
@@ -270,7 +363,7 @@ fn evaluate_from<const D: usize>(
         }
         mu += direction * alpha;
         current = trial;
-        values.copy_from_slice(trial_values);
+        std::mem::swap(current_weights, trial_weights);
     }
     *multiplier = mu;
 
@@ -278,9 +371,10 @@ fn evaluate_from<const D: usize>(
     // `- r` (zero at exact convergence) keeps sum grad N_a = 0 and sum x_a (x) grad N_a = I
     // exact for the converged values whatever the residual left.
     let r = current.residual;
-    let j_inv = SMatrix::<f64, D, D>::from_diagonal(&inv_h) * regularised_inverse(&dual_hessian(y, values, &r));
-    for ((g, ya), &n) in gradients.iter_mut().zip(y).zip(values.iter()) {
-        *g = j_inv * (ya - r) * (-n);
+    let j_inv = SMatrix::<f64, D, D>::from_diagonal(&inv_h) * regularised_inverse(&current.hessian);
+    for (((v, g), ya), &w) in values.iter_mut().zip(gradients.iter_mut()).zip(n.y).zip(current_weights.iter()) {
+        *v = w * current.inv_z;
+        *g = j_inv * (ya - r) * (-*v);
     }
     Ok(LmeReport { iterations, residual: current.residual.norm() })
 }
