@@ -81,6 +81,52 @@ pub struct Cloud {
     pub point_thickness: Vec<f64>,
 }
 
+impl Cloud {
+    /// The same cloud with its nodes and its material points each sorted along a Morton
+    /// (Z-order) curve over the body's bounding cube: points that are neighbours in space are
+    /// mostly neighbours in the arrays, so a chunk of consecutive points touches a compact
+    /// range of nodes. The generators' lattice order put the default case's thin plate's
+    /// layers a whole plane of nodes apart: a chunk of 128 points touched 1 600-3 175 of its
+    /// 3 175 nodes, and the scatters' buffers and their combination cost as much as the sums.
+    pub fn in_space_filling_order(self) -> Cloud {
+        let all = self.node_positions.iter().chain(&self.point_positions);
+        let lo = all.clone().fold(Vector3::repeat(f64::INFINITY), |m, x| m.inf(x));
+        let hi = all.fold(Vector3::repeat(f64::NEG_INFINITY), |m, x| m.sup(x));
+        let scale = ((1u64 << 21) - 1) as f64 / (hi - lo).max().max(f64::MIN_POSITIVE);
+        let order = |x: &[Vector3<f64>]| {
+            let mut keys: Vec<(u64, usize)> =
+                x.iter().enumerate().map(|(i, x)| (morton_code(&((x - lo) * scale)), i)).collect();
+            keys.sort_unstable();
+            keys.into_iter().map(|(_, i)| i).collect::<Vec<usize>>()
+        };
+        let (nodes, points) = (order(&self.node_positions), order(&self.point_positions));
+        fn permuted<T: Copy>(v: &[T], order: &[usize]) -> Vec<T> {
+            order.iter().map(|&i| v[i]).collect()
+        }
+        Cloud {
+            node_positions: permuted(&self.node_positions, &nodes),
+            point_positions: permuted(&self.point_positions, &points),
+            point_volumes: permuted(&self.point_volumes, &points),
+            point_spacing: permuted(&self.point_spacing, &points),
+            point_thickness: permuted(&self.point_thickness, &points),
+        }
+    }
+}
+
+/// The Morton code of a point with coordinates in `[0, 2^21)`: the bits of its three integer
+/// coordinates interleaved.
+fn morton_code(x: &Vector3<f64>) -> u64 {
+    let spread = |v: f64| {
+        let mut b = (v.max(0.0) as u64) & 0x1f_ffff;
+        b = (b | (b << 32)) & 0x1f_0000_0000_ffff;
+        b = (b | (b << 16)) & 0x1f_0000_ff00_00ff;
+        b = (b | (b << 8)) & 0x100f_00f0_0f00_f00f;
+        b = (b | (b << 4)) & 0x10c3_0c30_c30c_30c3;
+        (b | (b << 2)) & 0x1249_2492_4924_9249
+    };
+    spread(x.x) | (spread(x.y) << 1) | (spread(x.z) << 2)
+}
+
 /// A discretisation error: the reason, and where (file and line) when it came from a file.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum DiscretisationError {
@@ -209,6 +255,7 @@ pub struct BodyRange {
 impl Discretisation {
     /// Append a body's cloud with mass density `density`.
     pub fn push_body(&mut self, name: &str, cloud: Cloud, density: f64) {
+        let cloud = cloud.in_space_filling_order();
         let body = self.bodies.len() as u32;
         let nodes = self.node_position.len()..self.node_position.len() + cloud.node_positions.len();
         let points = self.point_position.len()..self.point_position.len() + cloud.point_positions.len();
