@@ -153,10 +153,11 @@ grep -q "sbatch" "$D/nosbatch.err" || fail "the missing sbatch is not named: $(c
 [ -z "$(find "$D/nosbatch" -type f 2>/dev/null)" ] || fail "a submission without sbatch wrote files"
 say "refusals done"
 
-# 4. A task killed by its time limit (1 min; this run needs about 2.5 min on one core: medium level to
-#    30 us) is reported, and the
-#    same command resumes it from its checkpoint (SIGTERM writes one).
-LONG=(sweep "$CASE" --speeds 300 --level medium --set run.end_time=30e-6 --keep-going --threads 1 --quiet --out "$D/timeout")
+# 4. A task killed by its time limit (1 min, which Slurm enforces up to a minute late; this run
+#    needs about 3.5 min on one core: medium level to 30 us at a third of the case's cfl number;
+#    at the case's own, 73 s since the step got faster, and it finished before Slurm killed it)
+#    is reported, and the same command resumes it from its checkpoint (SIGTERM writes one).
+LONG=(sweep "$CASE" --speeds 300 --level medium --set run.end_time=30e-6 --set solver.cfl=0.1 --keep-going --threads 1 --quiet --out "$D/timeout")
 if "$OTM" "${LONG[@]}" --scheduler slurm --cpus-per-task 1 --slurm-time 1 2>"$D/timeout.err"; then
     fail "a task past its time limit was not reported"
 fi
