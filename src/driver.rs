@@ -266,6 +266,7 @@ pub fn summary(sim: &Simulation, r: &RunResult) -> toml::Table {
     t.insert("kept_going_failures".into(), (sim.kept_going_total as i64).into());
     t.insert("melted_points".into(), (sim.melted_total as i64).into());
     t.insert("distorted_points".into(), (sim.distorted_total as i64).into());
+    t.insert("unsupported_points".into(), (sim.unsupported_total as i64).into());
     // Range searches of the Verlet lists since this process started the run (or resumed it).
     t.insert("neighbour_list_builds".into(), (sim.verlet.builds as i64).into());
     if sim.settings.time_step == crate::case::TimeStepRule::Energy {

@@ -101,6 +101,9 @@ pub struct Simulation {
     pub melted_total: u64,
     /// Material points failed as too distorted for their nodes (`Self::distorted_points`).
     pub distorted_total: u64,
+    /// Material points of fracturing material eroded because no remedy gave them max-ent
+    /// functions (`Connectivity::point_erodible`).
+    pub unsupported_total: u64,
     /// Per body: the largest mass the explicit step's kick masses added at any step (kg).
     pub peak_added_mass: Vec<f64>,
     /// Variational mode: the tangent's pattern and symbolic factorisation (rebuilt after each

@@ -242,9 +242,11 @@ fn a_point_leaving_every_neighbourhood_is_located() {
 
 /// Max-ent at reconnection, for one material point (spacing 1) beside a cluster of nodes
 /// `x in {-1, 0, 1}^3`, at `x = 1.4`: outside the hull of every node its support (grown twice)
-/// reaches. `previous` are its nodes of the last reconnection.
+/// reaches. `previous` are its nodes of the last reconnection; `erodible`: the point is of
+/// fracturing material.
 fn reconnect_beside_a_cluster(
     previous: &[[f64; 3]],
+    erodible: bool,
 ) -> Result<otm_var::action::interpolation::ShapeFunctions, otm_var::action::interpolation::ShapeFunctionFailure> {
     use nalgebra::Vector3;
     use otm_var::action::interpolation::{Connectivity, ShapeFunctions};
@@ -278,6 +280,7 @@ fn reconnect_beside_a_cluster(
         backend: SearchBackend::CellList,
         keep_going: false,
         point_failed: &[false],
+        point_erodible: &[erodible],
         previous: Some(&earlier),
     };
     ShapeFunctions::reconnect(
@@ -292,9 +295,26 @@ fn reconnect_beside_a_cluster(
 /// of the other numerical failures).
 #[test]
 fn max_ent_non_convergence_is_located() {
-    let failure = reconnect_beside_a_cluster(&[[-1.0, 0.0, 0.0]]).expect_err("no node encloses the point");
+    let failure = reconnect_beside_a_cluster(&[[-1.0, 0.0, 0.0]], false).expect_err("no node encloses the point");
     assert_eq!(failure.point, 0);
     assert!(failure.error.to_string().contains("max-ent Newton did not converge"), "{}", failure.error);
+}
+
+/// The same point of fracturing material is not a failure of the run: it follows its nearest
+/// node (weight 1 on the node at x = 1, zero gradients) and is reported for erosion.
+#[test]
+fn an_unsupported_point_of_fracturing_material_follows_its_nearest_node() {
+    let shape = reconnect_beside_a_cluster(&[[-1.0, 0.0, 0.0]], true).expect("the point is eroded, not a failure");
+    assert_eq!(shape.unsupported, vec![0]);
+    assert!(shape.orphans.is_empty(), "not kept going: {:?}", shape.orphans);
+    let h = &shape.neighbourhoods;
+    let pairs: Vec<usize> = h.pairs(0).collect();
+    let nearest: Vec<usize> = pairs.iter().copied().filter(|&k| shape.value[k] != 0.0).collect();
+    assert_eq!(nearest.len(), 1, "one node carries the weight");
+    assert_eq!(shape.value[nearest[0]], 1.0);
+    // Node index (i+1)*9 + (j+1)*3 + (k+1) of the cluster: (1, 0, 0) is node 22.
+    assert_eq!(h.pair_node[nearest[0]], 22);
+    assert!(pairs.iter().all(|&k| shape.gradient[k] == nalgebra::Vector3::zeros()));
 }
 
 /// Nodes that moved apart leave a point outside the hull of the nodes within its support
@@ -303,7 +323,7 @@ fn max_ent_non_convergence_is_located() {
 #[test]
 fn the_previous_nodes_of_a_stranded_point_enclose_it() {
     let far = [[9.0, -1.0, -1.0], [9.0, 1.0, -1.0], [9.0, 0.0, 1.0], [9.0, 0.0, 0.0]];
-    let shape = reconnect_beside_a_cluster(&far).expect("the previous nodes enclose the point");
+    let shape = reconnect_beside_a_cluster(&far, false).expect("the previous nodes enclose the point");
     let h = &shape.neighbourhoods;
     assert_eq!(h.nodes_of(0).len(), 27 + far.len(), "the cluster and the previous nodes");
     let mut cluster: Vec<nalgebra::Vector3<f64>> = Vec::new();
@@ -554,4 +574,36 @@ fn a_second_interrupt_ends_the_process_at_once() {
     // atomic); the next process to take the directory's lock removes it.
     let _ = resume(&out);
     assert_eq!(temporaries(&out), Vec::<PathBuf>::new(), "{message}");
+}
+
+/// A material point moved 1.4 spacings beyond the free edge of the pre-cracked plate is
+/// outside the hull of every node it can reach. Of fracturing material (glass with its Gc) it
+/// is eroded at the reconnection and counted; without a fracture model the reconnection
+/// stops, naming it.
+#[test]
+fn an_unsupported_point_is_eroded_only_in_fracturing_material() {
+    use otm_var::case::{LoadedCase, Override};
+    use otm_var::diagnostics::StageClock;
+    use otm_var::simulation::Simulation;
+    let stranded = |sets: &[&str]| {
+        let sets: Vec<Override> = sets.iter().map(|o| Override::parse(o).unwrap()).collect();
+        let loaded = LoadedCase::load(&case("griffith-plate.toml"), Some("coarse"), &sets).unwrap();
+        let mut sim = Simulation::new(&loaded).unwrap();
+        let p = (0..sim.points.len())
+            .max_by(|&a, &b| sim.points.position[a].x.total_cmp(&sim.points.position[b].x))
+            .unwrap();
+        sim.points.position[p].x += 1.4 * sim.points.spacing[p].x;
+        (sim, p)
+    };
+    let (mut fracturing, p) = stranded(&[]);
+    let failed_before = fracturing.points.failed.iter().filter(|&&f| f).count();
+    let report = fracturing.reconnect(&mut StageClock::start()).expect("the point is eroded");
+    assert_eq!((report.unsupported, fracturing.unsupported_total), (1, 1));
+    assert!(fracturing.points.failed[p], "the stranded point failed");
+    assert_eq!(fracturing.points.failed.iter().filter(|&&f| f).count(), failed_before + 1, "and no other");
+    assert_eq!(fracturing.points.stored_energy[p], 0.0);
+    let (mut intact, p) = stranded(&["fracture.model=none"]);
+    let error = intact.reconnect(&mut StageClock::start()).expect_err("no fracture: the run stops");
+    assert_eq!(error.point, Some(p), "{error}");
+    assert!(error.to_string().contains("max-ent Newton did not converge"), "{error}");
 }

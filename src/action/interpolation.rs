@@ -26,6 +26,9 @@ pub struct ShapeFunctions {
     /// `--keep-going`: points without max-ent functions, interpolating from their nearest
     /// node (the simulation fails them).
     pub orphans: Vec<usize>,
+    /// Points of fracturing material without max-ent functions after every remedy, following
+    /// their nearest node (`Connectivity::point_erodible`; the simulation erodes them).
+    pub unsupported: Vec<usize>,
     /// Wall time of the range search and of the LME evaluations (s).
     pub search_seconds: f64,
     pub lme_seconds: f64,
@@ -66,6 +69,11 @@ pub struct Connectivity<'a> {
     /// used to send them through the support enlargements instead: a `--keep-going` run then
     /// differed from the plain run where no point was kept going).
     pub point_failed: &'a [bool],
+    /// Points of fracturing material (empty: none). One that no remedy encloses (in a strand
+    /// thinner than its nodes' spacing: plastic strain 4.1 at melting, fine 1.27 mm at 44 us)
+    /// has lost its material's support: it follows its nearest node and the simulation erodes
+    /// it, as impact codes erode an inverted element, rather than stop the run **(ours)**.
+    pub point_erodible: &'a [bool],
     /// The neighbourhoods of the last reconnection, when there was one: a point is a convex
     /// combination of those nodes (`x_p = sum_a N_a x_a`, `N_a > 0`), so they enclose it.
     pub previous: Option<&'a Neighbourhoods>,
@@ -185,6 +193,7 @@ impl Revision {
             point_body: &body,
             point_spacing: &spacing,
             point_failed: &failed,
+            point_erodible: &[],
             previous: None,
             ..*c
         };
@@ -416,16 +425,20 @@ impl ShapeFunctions {
                 work.splice(&neighbourhoods, &value, &gradient, &candidates, &vec![true; candidates.len()]);
             lme_seconds += lme_start.elapsed().as_secs_f64();
         }
+        let (unsupported, mut failures): (Vec<_>, Vec<_>) = failures.into_iter().partition(|f| {
+            c.point_erodible.get(f.point).copied().unwrap_or(false) && !neighbourhoods.nodes_of(f.point).is_empty()
+        });
+        let unsupported: Vec<usize> = unsupported.into_iter().map(|f| f.point).collect();
         let mut orphans = Vec::new();
         if c.keep_going && failures.iter().all(|f| !neighbourhoods.nodes_of(f.point).is_empty()) {
-            for f in &failures {
-                let pairs = neighbourhoods.pairs(f.point);
-                let nearest = pairs.start + nearest_node(c, &neighbourhoods, f.point).expect("non-empty");
-                for k in pairs {
-                    value[k] = if k == nearest { 1.0 } else { 0.0 };
-                    gradient[k] = Vector3::zeros();
-                }
-                orphans.push(f.point);
+            orphans = failures.iter().map(|f| f.point).collect();
+        }
+        for &p in unsupported.iter().chain(&orphans) {
+            let pairs = neighbourhoods.pairs(p);
+            let nearest = pairs.start + nearest_node(c, &neighbourhoods, p).expect("non-empty");
+            for k in pairs {
+                value[k] = if k == nearest { 1.0 } else { 0.0 };
+                gradient[k] = Vector3::zeros();
             }
         }
         if !failures.is_empty() && orphans.is_empty() {
@@ -441,6 +454,7 @@ impl ShapeFunctions {
             contact_fallbacks,
             enlarged_neighbourhoods: enlarged,
             orphans,
+            unsupported,
             search_seconds,
             lme_seconds,
         })
@@ -576,6 +590,7 @@ mod tests {
             backend: SearchBackend::CellList,
             keep_going: true,
             point_failed: &[false],
+            point_erodible: &[],
             previous: None,
         };
         let neighbourhoods = Neighbourhoods { point_offsets: vec![0, 2], pair_node: vec![0, 1], chunks: Vec::new() };

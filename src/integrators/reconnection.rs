@@ -17,6 +17,8 @@ pub struct Reconnection {
     pub projection_iterations: usize,
     /// Points failed because they had no max-ent functions (`--keep-going`).
     pub orphans: usize,
+    /// Points of fracturing material eroded because they had no max-ent functions.
+    pub unsupported: usize,
     /// Points interpolating from their own body's nodes only.
     pub contact_fallbacks: usize,
 }
@@ -41,6 +43,9 @@ impl Simulation {
             std::mem::take(&mut self.shape.orphans).into_iter().filter(|&p| !self.points.failed[p]).collect();
         fail_points(&mut self.points, &orphans);
         self.kept_going_total += orphans.len() as u64;
+        let unsupported = std::mem::take(&mut self.shape.unsupported);
+        fail_points(&mut self.points, &unsupported);
+        self.unsupported_total += unsupported.len() as u64;
         self.points.deformation_at_reconnection.clone_from(&self.points.deformation);
         self.nodes.mass = self.shape.gather_scalar(&self.points.mass, self.nodes.len());
         clock.book_measured(Stage::Neighbourhoods, self.shape.search_seconds);
@@ -61,11 +66,21 @@ impl Simulation {
             lme_iterations: self.shape.newton_iterations,
             projection_iterations: transfer.iterations,
             orphans: orphans.len(),
+            unsupported: unsupported.len(),
             contact_fallbacks: self.shape.contact_fallbacks,
         })
     }
 
     pub(crate) fn build_shape_functions(&mut self) -> Result<ShapeFunctions, SolverError> {
+        let erodible: Vec<bool> = match &self.settings.fracture {
+            Some(fracture) => (0..self.points.len())
+                .map(|p| {
+                    !self.points.failed[p]
+                        && fracture.critical_energy_release_rate[self.points.material[p] as usize].is_some()
+                })
+                .collect(),
+            None => Vec::new(),
+        };
         let connectivity = Connectivity {
             node_position: &self.nodes.position,
             node_body: &self.nodes.body,
@@ -78,6 +93,7 @@ impl Simulation {
             backend: self.settings.backend,
             keep_going: self.settings.keep_going,
             point_failed: &self.points.failed,
+            point_erodible: &erodible,
             previous: Some(&self.shape.neighbourhoods),
         };
         let mut multiplier = std::mem::take(&mut self.points.multiplier);

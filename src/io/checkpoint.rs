@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Layout version of `state.bin`.
-pub const FORMAT: u32 = 8;
+pub const FORMAT: u32 = 9;
 /// The checkpoint directory inside a run's output directory.
 pub const DIRECTORY: &str = "checkpoint";
 const FILE: &str = "state.bin";
@@ -58,6 +58,7 @@ pub struct SimulationState {
     pub kept_going_total: u64,
     pub melted_total: u64,
     pub distorted_total: u64,
+    pub unsupported_total: u64,
     pub peak_added_mass: Vec<f64>,
     pub energy_target: Option<f64>,
     pub energy_root_failures: u64,
@@ -107,6 +108,7 @@ impl SimulationState {
             kept_going_total: sim.kept_going_total,
             melted_total: sim.melted_total,
             distorted_total: sim.distorted_total,
+            unsupported_total: sim.unsupported_total,
             peak_added_mass: sim.peak_added_mass.clone(),
             energy_target: sim.energy_target,
             energy_root_failures: sim.energy_root_failures,
@@ -137,6 +139,7 @@ impl SimulationState {
         sim.kept_going_total = self.kept_going_total;
         sim.melted_total = self.melted_total;
         sim.distorted_total = self.distorted_total;
+        sim.unsupported_total = self.unsupported_total;
         sim.peak_added_mass = self.peak_added_mass;
         sim.energy_target = self.energy_target;
         sim.energy_root_failures = self.energy_root_failures;
