@@ -312,7 +312,7 @@ impl ShapeFunctions {
         let (mut value, mut gradient, mut newton_iterations, mut contact_fallbacks, mut failures) =
             Self::evaluate_all(c, settings, &neighbourhoods, multiplier);
         let mut lme_seconds = lme_start.elapsed().as_secs_f64();
-        let mut enlarged = 0;
+        let (mut enlarged, mut cells) = (0, None);
         let failing: Vec<usize> = failures.iter().map(|f| f.point).collect();
         let mut candidates: Vec<usize> =
             failing.iter().chain(&ill_conditioned(c, &neighbourhoods, &gradient, &failing)).copied().collect();
@@ -364,7 +364,7 @@ impl ShapeFunctions {
                     node_body: c.node_body,
                     contact_radius: c.contact_radius,
                 };
-                let sub = Neighbourhoods::build(&sub_query, c.backend).sorted_by_node();
+                let sub = Neighbourhoods::build_reusing(&sub_query, c.backend, &mut cells).sorted_by_node();
                 search_seconds += search_start.elapsed().as_secs_f64();
                 let lme_start = std::time::Instant::now();
                 let revision = Revision::evaluate(c, settings, sub, &points, multiplier);

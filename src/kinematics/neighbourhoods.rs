@@ -326,13 +326,24 @@ const CHUNK: usize = 256;
 impl Neighbourhoods {
     /// Build from scratch with the chosen backend (in parallel over material points).
     pub fn build(query: &NeighbourQuery, backend: SearchBackend) -> Self {
+        Self::build_reusing(query, backend, &mut None)
+    }
+
+    /// [`Self::build`], with the cell list (`SearchBackend::CellList`) taken from `cells` when
+    /// there is one, made and left there otherwise: later queries on the same node positions
+    /// (the support enlargements of one reconnection) find the same neighbourhoods without
+    /// sorting the nodes again. Its cells then fit the first query's radii; any radius is
+    /// answered exactly, with more cells scanned.
+    pub fn build_reusing(query: &NeighbourQuery, backend: SearchBackend, cells: &mut Option<CellList>) -> Self {
         let radii: Vec<f64> = query.support.iter().map(|s| s.max()).collect();
         let contact = query.contact_axes.map(|axes| median(&axes.iter().map(|s| s.max()).collect::<Vec<_>>()));
         let typical = median(&radii).max(query.contact_radius).max(contact.unwrap_or(0.0));
         match backend {
             // Cells of half the typical radius: rows of 5 cells scan 40% fewer candidates than
             // cells of the full radius, and a row is one contiguous run of the sorted nodes.
-            SearchBackend::CellList => Self::build_with(query, &CellList::new(query.node_position, 0.5 * typical)),
+            SearchBackend::CellList => {
+                Self::build_with(query, cells.get_or_insert_with(|| CellList::new(query.node_position, 0.5 * typical)))
+            }
             SearchBackend::RTree => Self::build_with(query, &NodeTree::new(query.node_position)),
         }
     }
