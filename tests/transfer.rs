@@ -68,3 +68,39 @@ fn every_transfer_books_what_it_removes_in_a_collision() {
         assert!(unbooked < 0.01, "{transfer}: unbooked energy {unbooked:e} of the initial");
     }
 }
+
+/// The seizing contact's booked loss is the averaging of the two bodies' velocities at the
+/// nodes they share: the kinetic energy of one interface layer, which vanishes at first order
+/// with the spacing. The welded elastic blocks keep the rest of the relative motion's energy
+/// as vibration, so the booked loss is not the perfectly inelastic collision's (0.161 J:
+/// reduced mass 1.284e-4 kg, relative speed 50.04 m/s): measured 0.106 J at 1 mm, 0.049 J at
+/// 0.5 mm, 0.019 J at 0.25 mm (projection). Asserted: halving the spacing (contact radius
+/// with it) cuts it by at least 1.6 (first order: 2), and it stays below that bound.
+#[test]
+fn the_seizing_loss_of_elastic_blocks_vanishes_with_the_spacing() {
+    let contact_loss = |h: f64| {
+        let loaded = case(
+            "colliding-blocks.toml",
+            &[
+                &format!("bodies.left.spacing={h}"),
+                &format!("bodies.right.spacing={h}"),
+                &format!("contact.radius={h}"),
+            ],
+        );
+        let mut sim = Simulation::new(&loaded).unwrap();
+        while sim.time < loaded.case.run.end_time * (1.0 - 1e-12) {
+            sim.advance().unwrap();
+        }
+        sim.diagnostics().accounts.contact
+    };
+    let perfectly_inelastic = {
+        let (m1, m2) = (7800.0 * 4.0e-3f64.powi(3), 2700.0 * 4.0e-3f64.powi(3));
+        0.5 * m1 * m2 / (m1 + m2) * (Vector3::new(20.0, 0.0, 0.0) - Vector3::new(-30.0, 2.0, 0.0)).norm_squared()
+    };
+    let (coarse, fine) = (contact_loss(1e-3), contact_loss(0.5e-3));
+    eprintln!(
+        "seizing loss: {coarse:.4e} J (1 mm), {fine:.4e} J (0.5 mm), inelastic bound {perfectly_inelastic:.4e} J"
+    );
+    assert!(coarse < perfectly_inelastic, "{coarse:e} J above the perfectly inelastic loss");
+    assert!(coarse / fine > 1.6, "loss {coarse:e} -> {fine:e} J on halving the spacing: not first order");
+}
