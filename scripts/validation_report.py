@@ -74,13 +74,13 @@ if sweep.exists():
     lines.append("`otm-var sweep cases/ballistics/quarter-1.27mm.toml --level LEVEL --speeds 100:400:50 "
                  "--thicknesses 0.8,1.0,1.27,1.6 --jobs 2`\n")
     lines.append("| H (mm) | v_i (m/s) | v_r (m/s) | outcome | hole area (mm^2) | plug (mg) | peak T (K) | "
-                 "points | eroded by --keep-going | energy error | wall (s) | status |")
-    lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
+                 "points | eroded by --keep-going | eroded unsupported | energy error | wall (s) | status |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in csv.DictReader(sweep.open()):
         lines.append(f"| {r['thickness_mm']} | {float(r['impact_speed']):.0f} | {float(r['residual_velocity']):.1f} | "
                      f"{outcome(r['directory'], r['perforated'])} | {float(r['perforation_area']) * 1e6:.1f} | {float(r['plug_mass']) * 1e6:.1f} | "
                      f"{float(r['peak_temperature']):.0f} | {r['material_points']} | {r['kept_going_failures']} | "
-                     f"{energy_error(r['directory'])} | {float(r['wall_time']):.0f} | {r['status']} |")
+                     f"{r.get('unsupported_points', '0')} | {energy_error(r['directory'])} | {float(r['wall_time']):.0f} | {r['status']} |")
     lines.append("")
     lines.append("Outcome: `perforated` (left the plate with a steady velocity), `stopped` (turned back), "
                  "`undecided at the end time` (still moving forward at 150 us: counted as not perforating "

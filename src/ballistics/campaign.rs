@@ -26,6 +26,10 @@ pub struct RunRecord {
     pub wall_time: f64,
     /// Material points failed by `--keep-going` (left without max-ent functions, failed updates).
     pub kept_going_failures: i64,
+    /// Material points of the fracturing plate eroded because no remedy gave them max-ent
+    /// functions (`unsupported_points` of the summary; absent from tables before 2026-12-15).
+    #[serde(default)]
+    pub unsupported_points: i64,
     pub status: String,
     pub directory: String,
 }
@@ -290,6 +294,7 @@ pub fn read_record(spec: &RunSpec) -> Result<RunRecord> {
         material_points: t.get("material_points").and_then(|v| v.as_integer()).unwrap_or(0),
         wall_time: num(&t, "wall_time").unwrap_or(f64::NAN),
         kept_going_failures: t.get("kept_going_failures").and_then(|v| v.as_integer()).unwrap_or(0),
+        unsupported_points: t.get("unsupported_points").and_then(|v| v.as_integer()).unwrap_or(0),
         status: t.get("status").and_then(|s| s.as_str()).unwrap_or("unknown").to_string(),
         directory: spec.directory.display().to_string(),
     })
