@@ -579,7 +579,7 @@ fn a_second_interrupt_ends_the_process_at_once() {
 /// A material point moved 1.4 spacings beyond the free edge of the pre-cracked plate is
 /// outside the hull of every node it can reach. Of fracturing material (glass with its Gc) it
 /// is eroded at the reconnection and counted; without a fracture model the reconnection
-/// stops, naming it.
+/// stops, naming it; and in the initial configuration it stops the set-up either way.
 #[test]
 fn an_unsupported_point_is_eroded_only_in_fracturing_material() {
     use otm_var::case::{LoadedCase, Override};
@@ -593,6 +593,8 @@ fn an_unsupported_point_is_eroded_only_in_fracturing_material() {
             .max_by(|&a, &b| sim.points.position[a].x.total_cmp(&sim.points.position[b].x))
             .unwrap();
         sim.points.position[p].x += 1.4 * sim.points.spacing[p].x;
+        // A reconnection after some step: in the initial configuration no point erodes.
+        sim.step = 1;
         (sim, p)
     };
     let (mut fracturing, p) = stranded(&[]);
@@ -602,6 +604,10 @@ fn an_unsupported_point_is_eroded_only_in_fracturing_material() {
     assert!(fracturing.points.failed[p], "the stranded point failed");
     assert_eq!(fracturing.points.failed.iter().filter(|&&f| f).count(), failed_before + 1, "and no other");
     assert_eq!(fracturing.points.stored_energy[p], 0.0);
+    let (mut initial, p) = stranded(&[]);
+    initial.step = 0;
+    let error = initial.reconnect(&mut StageClock::start()).expect_err("at step 0 the discretisation is wrong");
+    assert_eq!(error.point, Some(p), "{error}");
     let (mut intact, p) = stranded(&["fracture.model=none"]);
     let error = intact.reconnect(&mut StageClock::start()).expect_err("no fracture: the run stops");
     assert_eq!(error.point, Some(p), "{error}");

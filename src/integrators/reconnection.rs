@@ -72,14 +72,16 @@ impl Simulation {
     }
 
     pub(crate) fn build_shape_functions(&mut self) -> Result<ShapeFunctions, SolverError> {
+        // In the initial configuration (step 0) no point erodes: a point its nodes do not
+        // enclose there is a discretisation error, and stops the set-up.
         let erodible: Vec<bool> = match &self.settings.fracture {
-            Some(fracture) => (0..self.points.len())
+            Some(fracture) if self.step > 0 => (0..self.points.len())
                 .map(|p| {
                     !self.points.failed[p]
                         && fracture.critical_energy_release_rate[self.points.material[p] as usize].is_some()
                 })
                 .collect(),
-            None => Vec::new(),
+            _ => Vec::new(),
         };
         let connectivity = Connectivity {
             node_position: &self.nodes.position,
