@@ -143,7 +143,7 @@ fn force_gather(c: &mut Criterion) {
         backend: SearchBackend::CellList,
         keep_going: false,
         point_failed: &vec![false; n],
-        point_erodible: &[],
+        point_erodible: &|_| false,
         previous: None,
     };
     let settings = LmeSettings { gamma: 4.0, ..LmeSettings::default() };

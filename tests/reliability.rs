@@ -280,7 +280,7 @@ fn reconnect_beside_a_cluster(
         backend: SearchBackend::CellList,
         keep_going: false,
         point_failed: &[false],
-        point_erodible: &[erodible],
+        point_erodible: &move |_| erodible,
         previous: Some(&earlier),
     };
     ShapeFunctions::reconnect(

@@ -128,7 +128,7 @@ fn a_point_near_the_face_of_its_nodes_hull_reconnects_to_the_nodes_beyond() {
         backend: SearchBackend::CellList,
         keep_going: false,
         point_failed: &[false],
-        point_erodible: &[],
+        point_erodible: &|_| false,
         previous: None,
     };
     let mut multiplier = vec![Vector3::zeros()];

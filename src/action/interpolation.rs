@@ -69,11 +69,11 @@ pub struct Connectivity<'a> {
     /// used to send them through the support enlargements instead: a `--keep-going` run then
     /// differed from the plain run where no point was kept going).
     pub point_failed: &'a [bool],
-    /// Points of fracturing material (empty: none). One that no remedy encloses (in a strand
+    /// Whether a point is of fracturing material. One that no remedy encloses (in a strand
     /// thinner than its nodes' spacing: plastic strain 4.1 at melting, fine 1.27 mm at 44 us)
     /// has lost its material's support: it follows its nearest node and the simulation erodes
     /// it, as impact codes erode an inverted element, rather than stop the run **(ours)**.
-    pub point_erodible: &'a [bool],
+    pub point_erodible: &'a (dyn Fn(usize) -> bool + Sync),
     /// The neighbourhoods of the last reconnection, when there was one: a point is a convex
     /// combination of those nodes (`x_p = sum_a N_a x_a`, `N_a > 0`), so they enclose it.
     pub previous: Option<&'a Neighbourhoods>,
@@ -193,7 +193,7 @@ impl Revision {
             point_body: &body,
             point_spacing: &spacing,
             point_failed: &failed,
-            point_erodible: &[],
+            point_erodible: &|_| false,
             previous: None,
             ..*c
         };
@@ -425,9 +425,9 @@ impl ShapeFunctions {
                 work.splice(&neighbourhoods, &value, &gradient, &candidates, &vec![true; candidates.len()]);
             lme_seconds += lme_start.elapsed().as_secs_f64();
         }
-        let (unsupported, mut failures): (Vec<_>, Vec<_>) = failures.into_iter().partition(|f| {
-            c.point_erodible.get(f.point).copied().unwrap_or(false) && !neighbourhoods.nodes_of(f.point).is_empty()
-        });
+        let (unsupported, mut failures): (Vec<_>, Vec<_>) = failures
+            .into_iter()
+            .partition(|f| (c.point_erodible)(f.point) && !neighbourhoods.nodes_of(f.point).is_empty());
         let unsupported: Vec<usize> = unsupported.into_iter().map(|f| f.point).collect();
         let mut orphans = Vec::new();
         if c.keep_going && failures.iter().all(|f| !neighbourhoods.nodes_of(f.point).is_empty()) {
@@ -590,7 +590,7 @@ mod tests {
             backend: SearchBackend::CellList,
             keep_going: true,
             point_failed: &[false],
-            point_erodible: &[],
+            point_erodible: &|_| false,
             previous: None,
         };
         let neighbourhoods = Neighbourhoods { point_offsets: vec![0, 2], pair_node: vec![0, 1], chunks: Vec::new() };

@@ -74,14 +74,10 @@ impl Simulation {
     pub(crate) fn build_shape_functions(&mut self) -> Result<ShapeFunctions, SolverError> {
         // In the initial configuration (step 0) no point erodes: a point its nodes do not
         // enclose there is a discretisation error, and stops the set-up.
-        let erodible: Vec<bool> = match &self.settings.fracture {
-            Some(fracture) if self.step > 0 => (0..self.points.len())
-                .map(|p| {
-                    !self.points.failed[p]
-                        && fracture.critical_energy_release_rate[self.points.material[p] as usize].is_some()
-                })
-                .collect(),
-            _ => Vec::new(),
+        let fracture = self.settings.fracture.as_ref().filter(|_| self.step > 0);
+        let (material, failed) = (&self.points.material, &self.points.failed);
+        let erodible = |p: usize| {
+            fracture.is_some_and(|f| !failed[p] && f.critical_energy_release_rate[material[p] as usize].is_some())
         };
         let connectivity = Connectivity {
             node_position: &self.nodes.position,
