@@ -224,7 +224,7 @@ impl Simulation {
             // The nodes hold the initial (affine per body) field: its moments give it exactly,
             // with the nodal kinetic energy of the field (above the points' where it rotates
             // or strains: the nodes' second moment of mass is the larger).
-            sim.points.velocity_moment = sim.velocity_moments(&sim.nodes.velocity);
+            sim.points.velocity_moment = sim.velocities_and_moments(&sim.nodes.velocity).1;
             kinetic = kinetic.max(sim.nodal_kinetics().0);
         }
         sim.transfer_velocities(momenta, kinetic);

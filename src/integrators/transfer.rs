@@ -7,6 +7,7 @@
 use crate::action::projection::{correct_momenta, Constraint};
 use crate::action::scatter::deterministic_sum;
 use crate::case::VelocityTransfer;
+use crate::kinematics::shape_functions::ldlt_inverse;
 use crate::simulation::Simulation;
 use nalgebra::{Matrix3, Vector3, Vector4};
 use rayon::prelude::*;
@@ -68,18 +69,31 @@ fn blend_within(
 }
 
 /// `D^{-1}` of a symmetric positive semi-definite second moment, without the directions whose
-/// eigenvalue is below `MOMENT_CUTOFF` of the largest.
+/// eigenvalue is below `MOMENT_CUTOFF` of the largest. The `L D L^T` inverse answers where
+/// `tr(D) |D^{-1}|_F < 1 / MOMENT_CUTOFF` (then `lambda_max / lambda_min` is below it, no
+/// direction is cut, and the eigen inverse is the full inverse); only the rest (points whose
+/// nodes lie nearly in a plane) are decomposed. The eigen decomposition of every point cost
+/// as much as the rest of the transfer.
 fn moment_inverse(d: &Matrix3<f64>) -> Matrix3<f64> {
-    let eigen = d.symmetric_eigen();
-    let largest = eigen.eigenvalues.max();
+    let trace = d.trace();
+    if !(trace > 0.0) || !trace.is_finite() {
+        return Matrix3::zeros();
+    }
+    if let Some(inverse) = ldlt_inverse(d, MOMENT_CUTOFF * trace) {
+        if trace * inverse.norm() < 1.0 / MOMENT_CUTOFF {
+            return inverse;
+        }
+    }
+    let (eigenvalues, eigenvectors) = variational::kinematics::symmetric_eigen3(d);
+    let largest = eigenvalues.max();
     if !(largest > 0.0) || !largest.is_finite() {
         return Matrix3::zeros();
     }
     let mut inverse = Matrix3::zeros();
     for i in 0..3 {
-        let lambda = eigen.eigenvalues[i];
+        let lambda = eigenvalues[i];
         if lambda > MOMENT_CUTOFF * largest {
-            let e = eigen.eigenvectors.column(i);
+            let e = eigenvectors.column(i);
             inverse += e * e.transpose() / lambda;
         }
     }
@@ -113,28 +127,32 @@ impl Simulation {
             }
             VelocityTransfer::Pic | VelocityTransfer::Projection => self.shape.interpolate(velocity),
             VelocityTransfer::Apic => {
-                self.points.velocity_moment = self.velocity_moments(velocity);
-                self.shape.interpolate(velocity)
+                let (v, moment) = self.velocities_and_moments(velocity);
+                self.points.velocity_moment = moment;
+                v
             }
         }
     }
 
-    /// APIC's node-to-point moments `B_p = sum_a N_a v_a (x_a - x_p)^T` of nodal velocities
-    /// `velocity` at the current positions.
-    pub(crate) fn velocity_moments(&self, velocity: &[Vector3<f64>]) -> Vec<Matrix3<f64>> {
+    /// APIC's node-to-point velocities `v_p = sum_a N_a v_a` and moments
+    /// `B_p = sum_a N_a v_a (x_a - x_p)^T` of nodal velocities `velocity` at the current
+    /// positions, in one pass over the pairs.
+    pub(crate) fn velocities_and_moments(&self, velocity: &[Vector3<f64>]) -> (Vec<Vector3<f64>>, Vec<Matrix3<f64>>) {
         let h = &self.shape.neighbourhoods;
         let (x, xp) = (&self.nodes.position, &self.points.position);
         (0..h.point_offsets.len() - 1)
             .into_par_iter()
             .map(|p| {
-                h.pairs(p)
-                    .map(|k| {
-                        let a = h.pair_node[k] as usize;
-                        velocity[a] * (x[a] - xp[p]).transpose() * self.shape.value[k]
-                    })
-                    .sum()
+                let (mut v, mut b) = (Vector3::zeros(), Matrix3::zeros());
+                for k in h.pairs(p) {
+                    let a = h.pair_node[k] as usize;
+                    let weighted = velocity[a] * self.shape.value[k];
+                    v += weighted;
+                    b += weighted * (x[a] - xp[p]).transpose();
+                }
+                (v, b)
             })
-            .collect()
+            .unzip()
     }
 
     /// APIC's affine velocity gradients `C_p = B_p D_p^{-1}` on the current shape functions.
@@ -251,10 +269,18 @@ impl Simulation {
                 // can overshoot, so the affine share is cut back towards the plain average as
                 // far as needed to keep K <= K_before, and the rigid correction restores the
                 // momenta the cut changed **(ours)**.
-                let plain_momentum = self.shape.scatter(n, |p, k| vp[p] * (mass[p] * self.shape.value[k]));
-                let mut plain = velocities_of(&plain_momentum, &self.nodes.mass);
-                self.constraints.apply(&mut plain);
-                let (theta, mut v) = blend_within(&self.nodes.mass, &plain, &average, kinetic_energy);
+                // Most reconnections need no cut: the plain average is scattered only for those
+                // that do.
+                let m = &self.nodes.mass;
+                let affine_kinetic = deterministic_sum(n, |a| 0.5 * m[a] * average[a].norm_squared());
+                let (theta, mut v) = if affine_kinetic <= kinetic_energy * (1.0 + TRANSFER_ENERGY_SLACK) {
+                    (1.0, average)
+                } else {
+                    let plain_momentum = self.shape.scatter(n, |p, k| vp[p] * (mass[p] * self.shape.value[k]));
+                    let mut plain = velocities_of(&plain_momentum, m);
+                    self.constraints.apply(&mut plain);
+                    blend_within(m, &plain, &average, kinetic_energy)
+                };
                 if theta < 1.0 && self.constraints.is_empty() {
                     correct_momenta(&self.nodes.position, &self.nodes.mass, momenta, &mut v, None);
                 }
@@ -306,5 +332,28 @@ impl Simulation {
         self.constraints.apply(&mut self.nodes.velocity);
         self.constraints.apply_walls_at(&self.nodes.position, &mut self.nodes.velocity);
         Transfer { iterations, contact_loss }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The second moment of a neighbourhood in a plane has no inverse across it: the
+    /// eigen route leaves that direction out, and a well-conditioned moment takes the
+    /// `L D L^T` route to its full inverse.
+    #[test]
+    fn moment_inverse_is_the_full_inverse_or_leaves_the_flat_direction_out() {
+        let q = nalgebra::Rotation3::from_euler_angles(0.3, -0.7, 1.1).into_inner();
+        let round = q * Matrix3::from_diagonal(&Vector3::new(2.0, 0.5, 0.1)) * q.transpose();
+        let error = (moment_inverse(&round) * round - Matrix3::identity()).norm();
+        assert!(error < 1e-13, "well-conditioned moment: |D^-1 D - I| = {error:e}");
+        let flat = q * Matrix3::from_diagonal(&Vector3::new(2.0, 0.5, 1e-12)) * q.transpose();
+        let inverse = moment_inverse(&flat);
+        let normal = q.column(2).into_owned();
+        assert!((inverse * normal).norm() < 1e-6, "the flat direction is left out: {:e}", (inverse * normal).norm());
+        let in_plane = q.column(0).into_owned();
+        assert!((inverse * in_plane - in_plane / 2.0).norm() < 1e-10, "in the plane it is the inverse");
+        assert_eq!(moment_inverse(&Matrix3::zeros()), Matrix3::zeros());
     }
 }

@@ -183,7 +183,7 @@ fn regularised_inverse<const D: usize>(j: &SMatrix<f64, D, D>) -> SMatrix<f64, D
 /// cofactor inverse loses the small eigenvalues of a nearly singular `J`); `None` unless
 /// every pivot exceeds `smallest` (a factorisation that "succeeds" with a negligible pivot
 /// still gives garbage).
-fn ldlt_inverse<const D: usize>(a: &SMatrix<f64, D, D>, smallest: f64) -> Option<SMatrix<f64, D, D>> {
+pub(crate) fn ldlt_inverse<const D: usize>(a: &SMatrix<f64, D, D>, smallest: f64) -> Option<SMatrix<f64, D, D>> {
     let mut l = SMatrix::<f64, D, D>::identity();
     let mut d = SVector::<f64, D>::zeros();
     for i in 0..D {
