@@ -206,7 +206,7 @@ impl Simulation {
                 + p.material.capacity() * 2
                 + p.body.capacity() * 4
                 + p.failed.capacity();
-        let shape = self.shape.value.capacity() * 8
+        let shape = (self.shape.value.capacity() + self.shape.gradient_norm.capacity()) * 8
             + self.shape.gradient.capacity() * v3
             + (h.point_offsets.capacity() + h.pair_node.capacity()) * 4;
         nodes + points + shape + self.verlet.memory_bytes()

@@ -16,6 +16,10 @@ pub struct ShapeFunctions {
     pub value: Vec<f64>,
     /// `grad N_a(x_p)` per pair.
     pub gradient: Vec<Vector3<f64>>,
+    /// `|grad N_a(x_p)|` per pair, cached at reconnection (not stored in checkpoints); see
+    /// [`ShapeFunctions::gradient_norms`].
+    #[serde(skip)]
+    pub gradient_norm: Vec<f64>,
     /// Newton iterations summed over the material points.
     pub newton_iterations: usize,
     /// Material points whose joint (two-body) neighbourhood had no max-ent solution and
@@ -447,6 +451,7 @@ impl ShapeFunctions {
             return Err(failures.swap_remove(stopping.unwrap_or(0)));
         }
         Ok(Self {
+            gradient_norm: gradient.par_iter().map(|g| g.norm()).collect(),
             neighbourhoods,
             value,
             gradient,
@@ -549,20 +554,6 @@ impl ShapeFunctions {
             failures.extend(f);
         }
         (value, gradient, newton_iterations, contact_fallbacks, failures)
-    }
-
-    /// Nodes in the neighbourhood of a material point of another body (contact nodes).
-    pub fn shared_nodes(&self, point_body: &[u32], node_body: &[u32], n_nodes: usize) -> Vec<bool> {
-        let h = &self.neighbourhoods;
-        let contact: Vec<u32> = (0..h.point_offsets.len() - 1)
-            .into_par_iter()
-            .flat_map_iter(|p| h.nodes_of(p).iter().copied().filter(move |&a| node_body[a as usize] != point_body[p]))
-            .collect();
-        let mut shared = vec![false; n_nodes];
-        for a in contact {
-            shared[a as usize] = true;
-        }
-        shared
     }
 }
 

@@ -5,8 +5,25 @@
 use super::interpolation::ShapeFunctions;
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
+use std::borrow::Cow;
 
 impl ShapeFunctions {
+    /// `|grad N_a(x_p)|` per pair: the cache of the reconnection, or computed when there is
+    /// none (shape functions restored from a checkpoint or built otherwise).
+    pub fn gradient_norms(&self) -> Cow<'_, [f64]> {
+        if self.gradient_norm.len() == self.gradient.len() {
+            Cow::Borrowed(&self.gradient_norm)
+        } else {
+            Cow::Owned(self.gradient.par_iter().map(|g| g.norm()).collect())
+        }
+    }
+
+    /// `sum_a |grad N_a(x_p)|` of every material point, from `norms` ([`Self::gradient_norms`]).
+    pub fn gradient_sums(&self, norms: &[f64]) -> Vec<f64> {
+        let h = &self.neighbourhoods;
+        (0..h.point_offsets.len() - 1).into_par_iter().map(|p| norms[h.pairs(p)].iter().sum()).collect()
+    }
+
     /// `sum_p sum_{pairs k of p} contribution(p, k)` at every node: a deterministic scatter
     /// over fixed point chunks, each into a buffer over its node range, combined in order.
     pub fn scatter<T>(&self, n_nodes: usize, contribution: impl Fn(usize, usize) -> T + Sync) -> Vec<T>
@@ -64,6 +81,20 @@ impl ShapeFunctions {
             .into_par_iter()
             .map(|p| h.pairs(p).map(|k| nodal[h.pair_node[k] as usize] * self.value[k]).sum())
             .collect()
+    }
+
+    /// Nodes in the neighbourhood of a material point of another body (contact nodes).
+    pub fn shared_nodes(&self, point_body: &[u32], node_body: &[u32], n_nodes: usize) -> Vec<bool> {
+        let h = &self.neighbourhoods;
+        let contact: Vec<u32> = (0..h.point_offsets.len() - 1)
+            .into_par_iter()
+            .flat_map_iter(|p| h.nodes_of(p).iter().copied().filter(move |&a| node_body[a as usize] != point_body[p]))
+            .collect();
+        let mut shared = vec![false; n_nodes];
+        for a in contact {
+            shared[a as usize] = true;
+        }
+        shared
     }
 
     /// The step mapping at nodal positions `x`: `(x_p, grad phi = sum_a x_a (x) grad N_a)`.

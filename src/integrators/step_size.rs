@@ -2,7 +2,7 @@
 //! the nodal (Gershgorin) bound of the explicit scheme, the material points too distorted for
 //! their nodes to resolve, and the kick masses of the nodes that need more than their own.
 
-use crate::action::interpolation::{gradient_sum, ILL_CONDITIONED_GRADIENT_SUM};
+use crate::action::interpolation::ILL_CONDITIONED_GRADIENT_SUM;
 use crate::case::TimeStepRule;
 use crate::simulation::{Simulation, SolverError};
 use rayon::prelude::*;
@@ -58,19 +58,21 @@ impl Simulation {
     pub fn nodal_stiffness(&self) -> Vec<f64> {
         let p = &self.points;
         let shape = &self.shape;
-        let row_sum: Vec<f64> = (0..p.len()).into_par_iter().map(|i| self.gradient_row_sum(i)).collect();
-        shape.scatter(self.nodes.len(), |i, k| {
-            p.mass[i] * p.wave_speed[i] * p.wave_speed[i] * shape.gradient[k].norm() * row_sum[i]
-        })
+        let norms = shape.gradient_norms();
+        let row_sum = self.gradient_row_sums(&norms);
+        shape.scatter(self.nodes.len(), |i, k| p.mass[i] * p.wave_speed[i] * p.wave_speed[i] * norms[k] * row_sum[i])
     }
 
-    /// `S_p = sum_b |grad N_b(x_p)|` of an unfailed material point (0 for a failed one).
-    fn gradient_row_sum(&self, p: usize) -> f64 {
-        if self.points.failed[p] {
-            0.0
-        } else {
-            gradient_sum(&self.shape.neighbourhoods, &self.shape.gradient, p)
-        }
+    /// `S_p = sum_b |grad N_b(x_p)|` of the unfailed material points (0 for failed ones), from
+    /// the pairs' gradient `norms`.
+    fn gradient_row_sums(&self, norms: &[f64]) -> Vec<f64> {
+        let mut sums = self.shape.gradient_sums(norms);
+        sums.par_iter_mut().zip(&self.points.failed).for_each(|(s, failed)| {
+            if *failed {
+                *s = 0.0;
+            }
+        });
+        sums
     }
 
     /// The unfailed material points too distorted for their nodes to resolve: a point whose
@@ -86,14 +88,16 @@ impl Simulation {
         let p = &self.points;
         let shape = &self.shape;
         let scale = (step / (2.0 * NODAL_STEP_SAFETY)).powi(2);
+        let norms = shape.gradient_norms();
+        let row_sums = self.gradient_row_sums(&norms);
         (0..p.len())
             .into_par_iter()
             .filter(|&i| {
-                let row_sum = self.gradient_row_sum(i);
+                let row_sum = row_sums[i];
                 row_sum * p.spacing[i].min() > ILL_CONDITIONED_GRADIENT_SUM
                     && shape.neighbourhoods.pairs(i).any(|k| {
                         let a = shape.neighbourhoods.pair_node[k] as usize;
-                        let own = p.mass[i] * p.wave_speed[i] * p.wave_speed[i] * shape.gradient[k].norm() * row_sum;
+                        let own = p.mass[i] * p.wave_speed[i] * p.wave_speed[i] * norms[k] * row_sum;
                         stiffness[a] * scale > self.nodes.mass[a] && own >= DOMINANT_SHARE * stiffness[a]
                     })
             })
