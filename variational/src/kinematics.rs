@@ -61,36 +61,36 @@ pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
 /// eigenvalues (where closed forms lose their eigenvectors) and several times faster than a
 /// general-size iterative solver for this size.
 pub fn symmetric_eigen3(a: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
-    let mut m = *a;
+    // The rotations act on the symmetric storage (Numerical Recipes' update: the diagonal moves
+    // by -+t a_pr, the rotated pair's off-diagonal vanishes, the other two rotate), a third of
+    // the work of forming J^T m J, and the iterate stays exactly symmetric.
+    let mut diagonal = [a[(0, 0)], a[(1, 1)], a[(2, 2)]];
+    let mut off = [a[(0, 1)], a[(0, 2)], a[(1, 2)]];
     let mut q = Matrix3::identity();
-    let scale = m.norm().max(f64::MIN_POSITIVE);
+    let scale = a.norm().max(f64::MIN_POSITIVE);
+    // (p, r, slot of a_pr, slot of a_pk, slot of a_rk) with k the third index.
+    const ROTATIONS: [(usize, usize, usize, usize, usize); 3] = [(0, 1, 0, 1, 2), (0, 2, 1, 0, 2), (1, 2, 2, 0, 1)];
     for _sweep in 0..12 {
-        let off = m[(0, 1)].powi(2) + m[(0, 2)].powi(2) + m[(1, 2)].powi(2);
-        if off <= (1e-17 * scale).powi(2) {
+        let sum = off[0] * off[0] + off[1] * off[1] + off[2] * off[2];
+        if sum <= (1e-17 * scale).powi(2) {
             break;
         }
-        for (p, r) in [(0usize, 1usize), (0, 2), (1, 2)] {
-            let apr = m[(p, r)];
+        for (p, r, pr, pk, rk) in ROTATIONS {
+            let apr = off[pr];
             if apr == 0.0 {
                 continue;
             }
-            // Rotation angle annihilating m[p][r] (Numerical Recipes' stable form).
-            let theta = (m[(r, r)] - m[(p, p)]) / (2.0 * apr);
-            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let t = if theta == 0.0 { 1.0 } else { t };
+            // Rotation angle annihilating a_pr (Numerical Recipes' stable form).
+            let theta = (diagonal[r] - diagonal[p]) / (2.0 * apr);
+            let t = if theta == 0.0 { 1.0 } else { theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt()) };
             let c = 1.0 / (t * t + 1.0).sqrt();
             let s = t * c;
-            // m <- J^T m J with J the rotation in the (p, r) plane.
-            for k in 0..3 {
-                let (mkp, mkr) = (m[(k, p)], m[(k, r)]);
-                m[(k, p)] = c * mkp - s * mkr;
-                m[(k, r)] = s * mkp + c * mkr;
-            }
-            for k in 0..3 {
-                let (mpk, mrk) = (m[(p, k)], m[(r, k)]);
-                m[(p, k)] = c * mpk - s * mrk;
-                m[(r, k)] = s * mpk + c * mrk;
-            }
+            diagonal[p] -= t * apr;
+            diagonal[r] += t * apr;
+            off[pr] = 0.0;
+            let (apk, ark) = (off[pk], off[rk]);
+            off[pk] = c * apk - s * ark;
+            off[rk] = s * apk + c * ark;
             for k in 0..3 {
                 let (qkp, qkr) = (q[(k, p)], q[(k, r)]);
                 q[(k, p)] = c * qkp - s * qkr;
@@ -98,7 +98,7 @@ pub fn symmetric_eigen3(a: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
             }
         }
     }
-    (Vector3::new(m[(0, 0)], m[(1, 1)], m[(2, 2)]), q)
+    (Vector3::from(diagonal), q)
 }
 
 #[cfg(test)]
