@@ -39,11 +39,12 @@ output_interval = 5e-6
 time_step = "cfl"
 cfl = 0.3
 gamma = 4.0                 # numerical: a local LME (about 27 nodes per point) for speed
-# FLIP with 1% of the averaging (PIC) per step: numerical, chosen on the energy balance and
-# stability alone (docs/CHOICES.md): pure PIC (METHOD 4's averaging) lost about 60% of the
-# energy at reconnections in these runs, pure FLIP left plate points outside their nodes' hull.
-velocity_transfer = "flip"
-flip_fraction = 0.99
+# The affine (APIC) transfer, no averaging blended in: numerical, chosen on conservation and
+# stability alone (docs/CHOICES.md, #16). Exact momenta and affine fields; the whole coarse
+# sweep completes with it, and it books 4.0 J of transfer and contact loss on the coarse 1.27 mm
+# plate at 300 m/s where FLIP with 1% of the averaging (PIC) booked 5.1 J. Pure PIC (METHOD 4's
+# averaging) lost about 60% of the energy at reconnections in these runs.
+velocity_transfer = "apic"
 
 # METHOD.md section 2, with the Mie-Grueneisen constants cited below.
 [[materials]]
