@@ -235,33 +235,41 @@ impl Revision {
         points: &[usize],
         accepted: &[bool],
     ) -> (Neighbourhoods, Vec<f64>, Vec<Vector3<f64>>) {
+        // Where each point's pairs come from (u32::MAX: the old arrays), the new offsets, then
+        // the copy by chunks of points in parallel (every pair's data is copied once per step).
         let n_points = neighbourhoods.point_offsets.len() - 1;
-        let replaced = points.iter().zip(accepted).enumerate().filter(|(_, (_, a))| **a);
-        let pairs = replaced.fold(neighbourhoods.pair_count(), |n, (i, (&p, _))| {
-            n + self.neighbourhoods.pairs(i).len() - neighbourhoods.pairs(p).len()
-        });
-        let mut point_offsets = Vec::with_capacity(n_points + 1);
-        let mut pair_node = Vec::with_capacity(pairs);
-        let mut new_value = Vec::with_capacity(pairs);
-        let mut new_gradient = Vec::with_capacity(pairs);
-        point_offsets.push(0u32);
-        let mut next = points.iter().zip(accepted).enumerate().filter(|(_, (_, a))| **a).peekable();
-        for p in 0..n_points {
-            let (source, range) = match next.peek() {
-                Some((i, (q, _))) if **q == p => {
-                    let i = *i;
-                    next.next();
-                    (&self.neighbourhoods, (&self.value[..], &self.gradient[..], self.neighbourhoods.pairs(i)))
-                }
-                _ => (neighbourhoods, (value, gradient, neighbourhoods.pairs(p))),
-            };
-            let (values, gradients, pairs) = range;
-            pair_node.extend_from_slice(&source.pair_node[pairs.clone()]);
-            new_value.extend_from_slice(&values[pairs.clone()]);
-            new_gradient.extend_from_slice(&gradients[pairs]);
-            point_offsets.push(pair_node.len() as u32);
+        let mut revised = vec![u32::MAX; n_points];
+        for (i, (&p, _)) in points.iter().zip(accepted).enumerate().filter(|(_, (_, a))| **a) {
+            revised[p] = i as u32;
         }
-        (Neighbourhoods::from_pairs(point_offsets, pair_node), new_value, new_gradient)
+        let source = |p: usize| match revised[p] {
+            u32::MAX => (neighbourhoods, value, gradient, neighbourhoods.pairs(p)),
+            i => (&self.neighbourhoods, &self.value[..], &self.gradient[..], self.neighbourhoods.pairs(i as usize)),
+        };
+        let mut point_offsets = Vec::with_capacity(n_points + 1);
+        point_offsets.push(0u32);
+        for p in 0..n_points {
+            point_offsets.push(point_offsets[p] + source(p).3.len() as u32);
+        }
+        let spliced = Neighbourhoods { point_offsets, pair_node: Vec::new(), chunks: Vec::new() };
+        let pairs = spliced.point_offsets[n_points] as usize;
+        let (mut pair_node, mut new_value) = (vec![0u32; pairs], vec![0.0; pairs]);
+        let mut new_gradient: Vec<Vector3<f64>> = (0..pairs).into_par_iter().map(|_| Vector3::zeros()).collect();
+        let nodes = spliced.pair_chunks_mut(&mut pair_node, CHUNK);
+        let values = spliced.pair_chunks_mut(&mut new_value, CHUNK);
+        let gradients = spliced.pair_chunks_mut(&mut new_gradient, CHUNK);
+        nodes.into_par_iter().zip(values).zip(gradients).for_each(|(((range, a), (_, v)), (_, g))| {
+            let mut at = 0;
+            for p in range {
+                let (h, values, gradients, pairs) = source(p);
+                let n = pairs.len();
+                a[at..at + n].copy_from_slice(&h.pair_node[pairs.clone()]);
+                v[at..at + n].copy_from_slice(&values[pairs.clone()]);
+                g[at..at + n].copy_from_slice(&gradients[pairs]);
+                at += n;
+            }
+        });
+        (Neighbourhoods::from_pairs(spliced.point_offsets, pair_node), new_value, new_gradient)
     }
 }
 
@@ -476,7 +484,7 @@ impl ShapeFunctions {
     ) -> (Vec<f64>, Vec<Vector3<f64>>, usize, usize, Vec<ShapeFunctionFailure>) {
         let pairs = neighbourhoods.pair_count();
         let mut value = vec![0.0; pairs];
-        let mut gradient = vec![Vector3::zeros(); pairs];
+        let mut gradient: Vec<Vector3<f64>> = (0..pairs).into_par_iter().map(|_| Vector3::zeros()).collect();
         let offsets = &neighbourhoods.point_offsets;
         let value_chunks = neighbourhoods.pair_chunks_mut(&mut value, CHUNK);
         let gradient_chunks = neighbourhoods.pair_chunks_mut(&mut gradient, CHUNK);

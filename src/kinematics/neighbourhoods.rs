@@ -403,6 +403,7 @@ impl Neighbourhoods {
     pub fn from_pairs(point_offsets: Vec<u32>, pair_node: Vec<u32>) -> Self {
         let n_points = point_offsets.len() - 1;
         let chunks = (0..n_points.div_ceil(SCATTER_CHUNK))
+            .into_par_iter()
             .map(|c| {
                 let points = c * SCATTER_CHUNK..((c + 1) * SCATTER_CHUNK).min(n_points);
                 let pairs = &pair_node[point_offsets[points.start] as usize..point_offsets[points.end] as usize];
