@@ -227,7 +227,7 @@ impl Simulation {
             sim.points.velocity_moment = sim.velocities_and_moments(&sim.nodes.velocity).1;
             kinetic = kinetic.max(sim.nodal_kinetics().0);
         }
-        sim.transfer_velocities(momenta, kinetic);
+        sim.transfer_velocities(momenta, kinetic, None);
         match sim.settings.velocity_transfer {
             VelocityTransfer::Flip => {}
             VelocityTransfer::Apic => {

@@ -29,6 +29,13 @@ pub const TRANSFER_ENERGY_SLACK: f64 = 1e-6;
 /// it).
 pub const MOMENT_CUTOFF: f64 = 1e-8;
 
+/// APIC: the factor by which a material point's affine kinetic energy may grow in a
+/// reconnection before its `C_p` is scaled down (see `affine_gradients`). The step-to-step
+/// change of a neighbourhood's second moment moves it by far less, so rigid and affine
+/// motions keep their exact transfer; a neighbourhood gone flat moves it by up to
+/// `1 / MOMENT_CUTOFF`.
+pub const AFFINE_ENERGY_GROWTH: f64 = 4.0;
+
 /// What a reconnection's velocity transfer did.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Transfer {
@@ -100,6 +107,19 @@ fn moment_inverse(d: &Matrix3<f64>) -> Matrix3<f64> {
     inverse
 }
 
+/// `C = B D^{-1}` of one point, scaled down where its affine energy `tr(B D^{-1} B^T)` exceeds
+/// `AFFINE_ENERGY_GROWTH` times `budget` (see `Simulation::affine_gradients`).
+fn affine_gradient(b: &Matrix3<f64>, d_inverse: &Matrix3<f64>, budget: Option<f64>) -> Matrix3<f64> {
+    let c = b * d_inverse;
+    let Some(budget) = budget else { return c };
+    let (energy, allowed) = (c.component_mul(b).sum(), AFFINE_ENERGY_GROWTH * budget.max(0.0));
+    if energy > allowed {
+        c * (allowed / energy).sqrt()
+    } else {
+        c
+    }
+}
+
 impl Simulation {
     /// The material points' velocities after a step whose nodal velocities went from the
     /// current ones to `velocity`: FLIP adds the interpolated increment, blended with a share
@@ -155,22 +175,44 @@ impl Simulation {
             .unzip()
     }
 
-    /// APIC's affine velocity gradients `C_p = B_p D_p^{-1}` on the current shape functions.
-    fn affine_gradients(&self) -> Vec<Matrix3<f64>> {
+    /// `D_p^{-1}` of the current shape functions at material point `p`, with
+    /// `D_p = sum_a N_a (x_a - x_p)(x_a - x_p)^T` ([`moment_inverse`]).
+    fn second_moment_inverse(&self, p: usize) -> Matrix3<f64> {
         let h = &self.shape.neighbourhoods;
         let (x, xp) = (&self.nodes.position, &self.points.position);
-        (0..h.point_offsets.len() - 1)
-            .into_par_iter()
-            .map(|p| {
-                let d: Matrix3<f64> = h
-                    .pairs(p)
-                    .map(|k| {
-                        let r = x[h.pair_node[k] as usize] - xp[p];
-                        r * r.transpose() * self.shape.value[k]
-                    })
-                    .sum();
-                self.points.velocity_moment[p] * moment_inverse(&d)
+        let d: Matrix3<f64> = h
+            .pairs(p)
+            .map(|k| {
+                let r = x[h.pair_node[k] as usize] - xp[p];
+                r * r.transpose() * self.shape.value[k]
             })
+            .sum();
+        moment_inverse(&d)
+    }
+
+    /// APIC: each point's affine kinetic energy per unit mass on the current shape functions,
+    /// `e_p = sum_a N_a |C_p (x_a - x_p)|^2 = tr(B_p D_p^{-1} B_p^T)`; taken before a
+    /// reconnection, it is the budget of [`Self::affine_gradients`] on the new functions.
+    pub(crate) fn affine_energies(&self) -> Vec<f64> {
+        let b = &self.points.velocity_moment;
+        (0..self.points.len())
+            .into_par_iter()
+            .map(|p| (b[p] * self.second_moment_inverse(p)).component_mul(&b[p]).sum())
+            .collect()
+    }
+
+    /// APIC's affine velocity gradients `C_p = B_p D_p^{-1}` on the current shape functions.
+    /// With a `budget` (the points' [`Self::affine_energies`] on the functions `B_p` was taken
+    /// on), a point whose affine energy on the new functions, `tr(B_p D_p^{-1} B_p^T)`, exceeds
+    /// `AFFINE_ENERGY_GROWTH` times its budget has `C_p` scaled down to that: where a neighbourhood became nearly flat (a crack's
+    /// lip, a strand), `D_p^{-1}` amplifies across it what `B_p` measured along it, up to
+    /// `1 / MOMENT_CUTOFF`; affine velocities of 1e5 m/s at the medium plate's fragments booked
+    /// 1 674 J of seizing loss (and as much transfer gain) in one reconnection at 52 us **(ours)**.
+    fn affine_gradients(&self, budget: Option<&[f64]>) -> Vec<Matrix3<f64>> {
+        let b = &self.points.velocity_moment;
+        (0..self.points.len())
+            .into_par_iter()
+            .map(|p| affine_gradient(&b[p], &self.second_moment_inverse(p), budget.map(|e| e[p])))
             .collect()
     }
 
@@ -232,6 +274,7 @@ impl Simulation {
         &mut self,
         momenta: (Vector3<f64>, Vector3<f64>),
         kinetic_energy: f64,
+        affine_budget: Option<&[f64]>,
     ) -> Transfer {
         let n = self.nodes.len();
         // v_a = sum_p m_p u_pa N_a / m_a, u_pa = v_p (APIC: v_p + C_p (x_a - x_p)): linear
@@ -239,7 +282,7 @@ impl Simulation {
         // reproduction; APIC: with C_p = B_p D_p^{-1} of these functions), and by Jensen's
         // inequality no more kinetic energy than the u_pa carry.
         let affine = if self.settings.velocity_transfer == VelocityTransfer::Apic {
-            self.affine_gradients()
+            self.affine_gradients(affine_budget)
         } else {
             Vec::new()
         };
@@ -355,5 +398,26 @@ mod tests {
         let in_plane = q.column(0).into_owned();
         assert!((inverse * in_plane - in_plane / 2.0).norm() < 1e-10, "in the plane it is the inverse");
         assert_eq!(moment_inverse(&Matrix3::zeros()), Matrix3::zeros());
+    }
+
+    /// An affine field `v = G r` measured on a round neighbourhood (`B = G D_old`) is
+    /// transferred exactly where the neighbourhood keeps its shape, and where it has gone flat
+    /// (`D_new` 1e-5 across) its affine energy is held to AFFINE_ENERGY_GROWTH times
+    /// what it was, where the bare `B D_new^{-1}` would raise it more than a thousandfold.
+    #[test]
+    fn the_affine_energy_of_a_point_cannot_run_away_when_its_neighbourhood_flattens() {
+        let g = Matrix3::new(0.0, -2.0, 1.0, 2.0, 0.0, 0.5, -1.0, 3.0, 0.0);
+        let round = Matrix3::from_diagonal(&Vector3::new(1.0, 1.2, 0.9));
+        let b = g * round;
+        let budget = (b * moment_inverse(&round)).component_mul(&b).sum();
+        let same = affine_gradient(&b, &moment_inverse(&round), Some(budget));
+        assert!((same - g).norm() < 1e-12 * g.norm(), "exact on unchanged functions");
+        let flat = Matrix3::from_diagonal(&Vector3::new(1.0, 1.2, 0.9e-5));
+        let bare = affine_gradient(&b, &moment_inverse(&flat), None);
+        let bare_energy = (bare * flat).component_mul(&bare).sum();
+        assert!(bare_energy > 1000.0 * budget, "the bare extrapolation runs away: {bare_energy} vs {budget}");
+        let capped = affine_gradient(&b, &moment_inverse(&flat), Some(budget));
+        let energy = (capped * flat).component_mul(&capped).sum();
+        assert!(energy <= AFFINE_ENERGY_GROWTH * budget * (1.0 + 1e-12), "{energy} vs {budget}");
     }
 }
