@@ -8,6 +8,19 @@
 use nalgebra::{Matrix3, Vector3};
 use variational::InternalState;
 
+/// `1 / m` of a lumped nodal mass, 0 for a node without mass. A mass below the smallest normal
+/// number (2.2e-308 kg) counts as none: it is the sum of underflowed weights (max-ent weights
+/// near 2^-1021 at a fine plate's fragments gave a node 4.8e-309 kg), its inverse overflows,
+/// and the node's force, as tiny, has no precision left: such a node sent a point's
+/// deformation gradient to NaN at 43.7 us of the fine 1.27 mm plate at 300 m/s **(ours)**.
+pub fn inverse_mass(m: f64) -> f64 {
+    if m >= f64::MIN_POSITIVE {
+        1.0 / m
+    } else {
+        0.0
+    }
+}
+
 /// Nodes: they carry the motion.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Nodes {
@@ -87,5 +100,21 @@ impl MaterialPoints {
 
     pub fn is_empty(&self) -> bool {
         self.position.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::inverse_mass;
+
+    /// Every nodal mass has a finite inverse: the subnormal mass of a node whose weights
+    /// underflowed (4.8e-309 kg, whose inverse overflows to infinity) counts as none.
+    #[test]
+    fn a_node_with_a_subnormal_mass_has_no_inverse_mass() {
+        assert_eq!(inverse_mass(4.849404156330476e-309), 0.0);
+        assert!((1.0 / 4.849404156330476e-309_f64).is_infinite(), "the inverse the explicit step used to take");
+        assert_eq!(inverse_mass(0.0), 0.0);
+        assert!(inverse_mass(f64::MIN_POSITIVE).is_finite() && inverse_mass(f64::MIN_POSITIVE) > 0.0);
+        assert_eq!(inverse_mass(2.0), 0.5);
     }
 }

@@ -76,7 +76,7 @@ impl ShapeFunctions {
             v.iter_mut().for_each(|x| *x = Vector3::zeros());
             return 0;
         }
-        let inv_mass: Vec<f64> = lumped_mass.iter().map(|m| if *m > 0.0 { 1.0 / m } else { 0.0 }).collect();
+        let inv_mass: Vec<f64> = lumped_mass.iter().map(|m| crate::state::inverse_mass(*m)).collect();
         let mv = self.consistent_mass_times(point_mass, v);
         let mut r: Vec<Vector3<f64>> = (0..n).map(|a| b[a] - mv[a]).collect();
         project(&mut r);

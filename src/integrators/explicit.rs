@@ -22,7 +22,7 @@ impl Simulation {
         let quadrature = self.settings.quadrature;
         let n = self.nodes.len();
         let inv_mass: Vec<f64> =
-            kick_mass.unwrap_or(&self.nodes.mass).par_iter().map(|m| if *m > 0.0 { 1.0 / m } else { 0.0 }).collect();
+            kick_mass.unwrap_or(&self.nodes.mass).par_iter().map(|m| crate::state::inverse_mass(*m)).collect();
 
         // p_k = -D1 L_k(x_k, y): m (y - x_k) / h = p_k + h w_0 f_k (diagonal, exact).
         let w0 = quadrature.start_weight();

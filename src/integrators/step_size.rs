@@ -109,7 +109,7 @@ impl Simulation {
     fn nodal_stable_step(&self, stiffness: &[f64]) -> f64 {
         (0..self.nodes.len())
             .into_par_iter()
-            .filter(|&a| stiffness[a] > 0.0 && self.nodes.mass[a] > 0.0)
+            .filter(|&a| stiffness[a] > 0.0 && crate::state::inverse_mass(self.nodes.mass[a]) > 0.0)
             .map(|a| NODAL_STEP_SAFETY * 2.0 * (self.nodes.mass[a] / stiffness[a]).sqrt())
             .reduce(|| f64::INFINITY, f64::min)
     }

@@ -46,9 +46,14 @@ pub struct Transfer {
     pub contact_loss: f64,
 }
 
-/// Nodal velocities `p_a / m_a` of nodal momenta (zero at massless nodes).
+/// Nodal velocities `p_a / m_a` of nodal momenta (zero at massless nodes: see
+/// [`crate::state::inverse_mass`]).
 fn velocities_of(momentum: &[Vector3<f64>], mass: &[f64]) -> Vec<Vector3<f64>> {
-    momentum.par_iter().zip(mass).map(|(p, m)| if *m > 0.0 { p / *m } else { Vector3::zeros() }).collect()
+    momentum
+        .par_iter()
+        .zip(mass)
+        .map(|(p, m)| if crate::state::inverse_mass(*m) > 0.0 { p / *m } else { Vector3::zeros() })
+        .collect()
 }
 
 /// The blend `base + theta (target - base)` of two nodal velocity fields with the largest
