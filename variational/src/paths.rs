@@ -30,6 +30,9 @@ pub struct PathPoint {
     pub lateral_stress: f64,
     /// `det F`: the flow law is written for the Kirchhoff stress `J sigma`.
     pub jacobian: f64,
+    /// Von Mises equivalent of the Cauchy stress, `sqrt(3/2) |dev sigma|`: with `jacobian`, the
+    /// stress conjugate to the equivalent plastic strain on any path.
+    pub equivalent_stress: f64,
 }
 
 fn deformation(path: LoadPath, strain: f64, lateral: f64) -> Matrix3<f64> {
@@ -67,6 +70,7 @@ pub fn drive(
         dissipated_energy: 0.0,
         lateral_stress: 0.0,
         jacobian: 1.0,
+        equivalent_stress: 0.0,
     }];
     for k in 1..=n {
         let strain = to * k as f64 / n as f64;
@@ -108,6 +112,10 @@ pub fn drive(
             dissipated_energy: dissipated,
             lateral_stress: if path == LoadPath::UniaxialStress { u.cauchy[(1, 1)] } else { 0.0 },
             jacobian: f.determinant(),
+            equivalent_stress: {
+                let deviator = u.cauchy - Matrix3::identity() * (u.cauchy.trace() / 3.0);
+                (1.5f64).sqrt() * deviator.norm()
+            },
         });
     }
     Ok(out)

@@ -345,30 +345,37 @@ fn dissipation_integral_is_accurate() {
     }
 }
 
-/// The dissipated energy of an update is its plastic work: along uniaxial paths of both
-/// materials, isothermal and adiabatic, the booked dissipation equals the trapezoidal integral
-/// of the (Kirchhoff) flow stress over the plastic strain to 1e-4, and the adiabatic
-/// temperature is `T0 + beta W_p / (rho c)` to 1e-4 of its rise. (With the incremental
-/// potential's dissipation term booked instead, the Al card at 1e4 1/s was 6% low.)
+/// The dissipated energy of an update is its plastic work: along uniaxial and simple-shear
+/// paths of both materials, isothermal and adiabatic, the booked dissipation equals the
+/// trapezoidal integral of the equivalent Kirchhoff stress over the equivalent plastic strain
+/// to 1e-4, and the adiabatic temperature is `T0 + beta W_p / (rho c)` to 1e-4 of its rise.
+/// (With the incremental potential's dissipation term booked instead, the Al card at 1e4 1/s
+/// was 6% low.)
 #[test]
 fn the_dissipated_energy_is_the_plastic_work() {
-    for (name, p, rate, to) in [("aluminium", aluminium(), 1e4, 0.5), ("steel", steel(), 1e4, 0.3)] {
+    let cases = [
+        ("aluminium", aluminium(), LoadPath::UniaxialStress, 0.5),
+        ("steel", steel(), LoadPath::UniaxialStress, 0.3),
+        ("aluminium", aluminium(), LoadPath::SimpleShear, 0.8),
+        ("steel", steel(), LoadPath::SimpleShear, 0.5),
+    ];
+    for (name, p, load, to) in cases {
         let m = model(p);
         for adiabatic in [false, true] {
-            let path =
-                drive(&m, LoadPath::UniaxialStress, InternalState::virgin(298.0), rate, to, 4000, adiabatic).unwrap();
+            let path = drive(&m, load, InternalState::virgin(298.0), 1e4, to, 4000, adiabatic).unwrap();
             let work: f64 = path
                 .windows(2)
                 .map(|w| {
                     let (a, b) = (w[0], w[1]);
-                    0.5 * (a.jacobian * a.stress + b.jacobian * b.stress) * (b.plastic_strain - a.plastic_strain)
+                    let (ta, tb) = (a.jacobian * a.equivalent_stress, b.jacobian * b.equivalent_stress);
+                    0.5 * (ta + tb) * (b.plastic_strain - a.plastic_strain)
                 })
                 .sum();
             let last = path.last().unwrap();
             let error = last.dissipated_energy / work - 1.0;
             assert!(
                 error.abs() < 1e-4,
-                "{name} adiabatic={adiabatic}: booked {} vs work {work} ({error:e})",
+                "{name} {load:?} adiabatic={adiabatic}: booked {} vs work {work} ({error:e})",
                 last.dissipated_energy
             );
             if adiabatic {
