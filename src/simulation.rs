@@ -193,6 +193,7 @@ impl Simulation {
                     * m3
                 + p.internal.capacity() * size_of::<variational::InternalState>()
                 + (p.mass.capacity()
+                    + p.affine_energy.capacity()
                     + p.reference_volume.capacity()
                     + p.volume.capacity()
                     + p.stored_energy.capacity()

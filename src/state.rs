@@ -73,6 +73,10 @@ pub struct MaterialPoints {
     /// x_p)^T` of the last node-to-point transfer; the point's affine velocity field is
     /// `v_p + B_p D_p^{-1} (x - x_p)`. Empty for the other transfers.
     pub velocity_moment: Vec<Matrix3<f64>>,
+    /// APIC: the affine kinetic energy per unit mass `tr(B_p D_p^{-1} B_p^T)` on the shape
+    /// functions `B_p` was taken on: the budget of the next reconnection's `C_p`. Empty for
+    /// the other transfers.
+    pub affine_energy: Vec<f64>,
     /// Work dissipated since t = 0, per unit reference volume.
     pub dissipated_energy: Vec<f64>,
     /// The stored energy the point had when it failed (eroded), per unit reference volume.

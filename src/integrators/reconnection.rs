@@ -4,7 +4,6 @@
 //! remapped: the material points keep theirs.
 
 use crate::action::interpolation::{Connectivity, ShapeFunctionFailure, ShapeFunctions};
-use crate::case::VelocityTransfer;
 use crate::diagnostics::{Stage, StageClock};
 use crate::physics::fracture::fail_points;
 use crate::simulation::{Simulation, SolverError};
@@ -37,7 +36,6 @@ impl Simulation {
     /// target) and the forces `f_{k+1}`.
     pub fn reconnect(&mut self, clock: &mut StageClock) -> Result<Reconnection, SolverError> {
         let (kinetic_before, momentum_before, angular_before) = self.nodal_kinetics();
-        let affine_budget = (self.settings.velocity_transfer == VelocityTransfer::Apic).then(|| self.affine_energies());
         self.shape = self.build_shape_functions()?;
         self.tangent_pattern = None;
         // Points already failed that again have no max-ent functions are not counted again.
@@ -53,8 +51,7 @@ impl Simulation {
         clock.book_measured(Stage::Neighbourhoods, self.shape.search_seconds);
         clock.book_measured(Stage::ShapeFunctions, self.shape.lme_seconds);
         clock.book(Stage::Transfer);
-        let transfer =
-            self.transfer_velocities((momentum_before, angular_before), kinetic_before, affine_budget.as_deref());
+        let transfer = self.transfer_velocities((momentum_before, angular_before), kinetic_before);
         let kinetic_after = self.nodal_kinetics().0;
         self.energy_accounts.contact += transfer.contact_loss;
         self.energy_accounts.transfer += kinetic_before - kinetic_after - transfer.contact_loss;

@@ -140,6 +140,7 @@ impl Simulation {
             stored_energy: vec![0.0; n_points],
             tensile_energy: vec![0.0; n_points],
             velocity_moment: Vec::new(),
+            affine_energy: Vec::new(),
             dissipated_energy: vec![0.0; n_points],
             eroded_energy: vec![0.0; n_points],
             dissipation_potential: vec![0.0; n_points],
@@ -224,10 +225,11 @@ impl Simulation {
             // The nodes hold the initial (affine per body) field: its moments give it exactly,
             // with the nodal kinetic energy of the field (above the points' where it rotates
             // or strains: the nodes' second moment of mass is the larger).
-            sim.points.velocity_moment = sim.velocities_and_moments(&sim.nodes.velocity).1;
+            let (_, moment, energy) = sim.velocities_and_moments(&sim.nodes.velocity);
+            (sim.points.velocity_moment, sim.points.affine_energy) = (moment, energy);
             kinetic = kinetic.max(sim.nodal_kinetics().0);
         }
-        sim.transfer_velocities(momenta, kinetic, None);
+        sim.transfer_velocities(momenta, kinetic);
         match sim.settings.velocity_transfer {
             VelocityTransfer::Flip => {}
             VelocityTransfer::Apic => {

@@ -152,32 +152,40 @@ impl Simulation {
             }
             VelocityTransfer::Pic | VelocityTransfer::Projection => self.shape.interpolate(velocity),
             VelocityTransfer::Apic => {
-                let (v, moment) = self.velocities_and_moments(velocity);
-                self.points.velocity_moment = moment;
+                let (v, moment, energy) = self.velocities_and_moments(velocity);
+                (self.points.velocity_moment, self.points.affine_energy) = (moment, energy);
                 v
             }
         }
     }
 
-    /// APIC's node-to-point velocities `v_p = sum_a N_a v_a` and moments
+    /// APIC's node-to-point velocities `v_p = sum_a N_a v_a`, moments
     /// `B_p = sum_a N_a v_a (x_a - x_p)^T` of nodal velocities `velocity` at the current
-    /// positions, in one pass over the pairs.
-    pub(crate) fn velocities_and_moments(&self, velocity: &[Vector3<f64>]) -> (Vec<Vector3<f64>>, Vec<Matrix3<f64>>) {
+    /// positions, and affine energies `tr(B_p D_p^{-1} B_p^T)` (the budgets of
+    /// [`Self::affine_gradients`] at the next reconnection), in one pass over the pairs.
+    #[allow(clippy::type_complexity)]
+    pub(crate) fn velocities_and_moments(
+        &self,
+        velocity: &[Vector3<f64>],
+    ) -> (Vec<Vector3<f64>>, Vec<Matrix3<f64>>, Vec<f64>) {
         let h = &self.shape.neighbourhoods;
         let (x, xp) = (&self.nodes.position, &self.points.position);
-        (0..h.point_offsets.len() - 1)
+        let ((v, b), e) = (0..h.point_offsets.len() - 1)
             .into_par_iter()
             .map(|p| {
-                let (mut v, mut b) = (Vector3::zeros(), Matrix3::zeros());
+                let (mut v, mut b, mut d) = (Vector3::zeros(), Matrix3::zeros(), Matrix3::zeros());
                 for k in h.pairs(p) {
                     let a = h.pair_node[k] as usize;
                     let weighted = velocity[a] * self.shape.value[k];
+                    let r = x[a] - xp[p];
                     v += weighted;
-                    b += weighted * (x[a] - xp[p]).transpose();
+                    b += weighted * r.transpose();
+                    d += r * r.transpose() * self.shape.value[k];
                 }
-                (v, b)
+                ((v, b), (b * moment_inverse(&d)).component_mul(&b).sum())
             })
-            .unzip()
+            .unzip();
+        (v, b, e)
     }
 
     /// `D_p^{-1}` of the current shape functions at material point `p`, with
@@ -195,20 +203,9 @@ impl Simulation {
         moment_inverse(&d)
     }
 
-    /// APIC: each point's affine kinetic energy per unit mass on the current shape functions,
-    /// `e_p = sum_a N_a |C_p (x_a - x_p)|^2 = tr(B_p D_p^{-1} B_p^T)`; taken before a
-    /// reconnection, it is the budget of [`Self::affine_gradients`] on the new functions.
-    pub(crate) fn affine_energies(&self) -> Vec<f64> {
-        let b = &self.points.velocity_moment;
-        (0..self.points.len())
-            .into_par_iter()
-            .map(|p| (b[p] * self.second_moment_inverse(p)).component_mul(&b[p]).sum())
-            .collect()
-    }
-
     /// APIC's affine velocity gradients `C_p = B_p D_p^{-1}` on the current shape functions.
-    /// With a `budget` (the points' [`Self::affine_energies`] on the functions `B_p` was taken
-    /// on), a point whose affine energy on the new functions, `tr(B_p D_p^{-1} B_p^T)`, exceeds
+    /// With a `budget` (the points' affine energies on the functions `B_p` was taken on,
+    /// `MaterialPoints::affine_energy`), a point whose affine energy on the new functions, `tr(B_p D_p^{-1} B_p^T)`, exceeds
     /// `AFFINE_ENERGY_GROWTH` times its budget has `C_p` scaled down to that: where a neighbourhood became nearly flat (a crack's
     /// lip, a strand), `D_p^{-1}` amplifies across it what `B_p` measured along it, up to
     /// `1 / MOMENT_CUTOFF`; affine velocities of 1e5 m/s at the medium plate's fragments booked
@@ -279,7 +276,6 @@ impl Simulation {
         &mut self,
         momenta: (Vector3<f64>, Vector3<f64>),
         kinetic_energy: f64,
-        affine_budget: Option<&[f64]>,
     ) -> Transfer {
         let n = self.nodes.len();
         // v_a = sum_p m_p u_pa N_a / m_a, u_pa = v_p (APIC: v_p + C_p (x_a - x_p)): linear
@@ -287,7 +283,8 @@ impl Simulation {
         // reproduction; APIC: with C_p = B_p D_p^{-1} of these functions), and by Jensen's
         // inequality no more kinetic energy than the u_pa carry.
         let affine = if self.settings.velocity_transfer == VelocityTransfer::Apic {
-            self.affine_gradients(affine_budget)
+            let budget = &self.points.affine_energy;
+            self.affine_gradients((budget.len() == self.points.len()).then_some(&budget[..]))
         } else {
             Vec::new()
         };
