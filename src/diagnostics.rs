@@ -13,6 +13,9 @@ pub struct StepReport {
     pub limiting_point: usize,
     /// Newton iterations of the implicit solve (0 for explicit steps).
     pub newton_iterations: usize,
+    /// Conjugate-gradient iterations of the implicit solve, over every attempt of the step
+    /// (0 for explicit steps and the direct solver).
+    pub linear_iterations: usize,
     /// Max-ent Newton iterations summed over material points (reconnection steps).
     pub lme_iterations: usize,
     /// Conjugate-gradient iterations of the velocity projection (reconnection steps).

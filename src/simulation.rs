@@ -107,9 +107,11 @@ pub struct Simulation {
     /// Per body: the largest mass the explicit step's kick masses added at any step (kg).
     pub peak_added_mass: Vec<f64>,
     /// Variational mode: the tangent's pattern and symbolic factorisation (rebuilt after each
-    /// reconnection), and the relative residuals of the last step's Newton iterations.
+    /// reconnection), the relative residuals of the last step's Newton iterations, and the
+    /// conjugate-gradient iterations of the step (every attempt, cut ones included).
     pub tangent_pattern: Option<TangentPattern>,
     pub newton_residuals: Vec<f64>,
+    pub linear_iterations: usize,
     /// Energy-conserving steps: the discrete energy the next step must have (the last step's,
     /// plus the kinetic energy the velocity transfer changed), and the steps whose energy
     /// equation had no root.

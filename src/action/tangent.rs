@@ -52,7 +52,8 @@ struct UpperRows {
     entry: Vec<u32>,
 }
 
-/// Relative residual `|T x - b| / |b|` at which conjugate gradients stop.
+/// The finest relative residual `|T x - b| / |b|` conjugate gradients are asked for (the
+/// Newton step asks for less while it is far from converged: its forcing term).
 pub const CG_TOLERANCE: f64 = 1e-10;
 /// Conjugate-gradient iterations before the Newton step is reported as failed (and cut).
 pub const CG_MAX_ITERATIONS: usize = 2000;
@@ -224,15 +225,17 @@ impl TangentPattern {
         columns.into_iter().flatten().collect()
     }
 
-    /// Solve `T x = rhs` in place with the pattern's solver.
-    pub fn solve(&self, values: &[f64], rhs: &mut [f64]) -> Result<LinearSolve, String> {
+    /// Solve `T x = rhs` in place with the pattern's solver; conjugate gradients stop at the
+    /// relative residual `forcing` (at least `CG_TOLERANCE`: an inexact Newton step), the
+    /// direct solver is exact.
+    pub fn solve(&self, values: &[f64], rhs: &mut [f64], forcing: f64) -> Result<LinearSolve, String> {
         match &self.solver {
             Solver::Direct(cholesky) => {
                 self.solve_direct(cholesky, values, rhs).map(|lu| LinearSolve { lu, iterations: 0 })
             }
-            Solver::ConjugateGradients(rows) => {
-                self.solve_cg(rows, values, rhs).map(|iterations| LinearSolve { lu: false, iterations })
-            }
+            Solver::ConjugateGradients(rows) => self
+                .solve_cg(rows, values, rhs, forcing.max(CG_TOLERANCE))
+                .map(|iterations| LinearSolve { lu: false, iterations }),
         }
     }
 
@@ -249,9 +252,11 @@ impl TangentPattern {
     }
 
     /// Conjugate gradients from zero with the inverted 3x3 diagonal blocks of the nodes as
-    /// preconditioner, to `CG_TOLERANCE`. Returns the iterations; fails on a direction of
-    /// non-positive curvature (the tangent is not positive definite) or without convergence.
-    fn solve_cg(&self, rows: &UpperRows, values: &[f64], rhs: &mut [f64]) -> Result<usize, String> {
+    /// preconditioner, to the relative residual `tolerance`. Returns the iterations; fails on
+    /// a direction of non-positive curvature (the tangent is not positive definite) or
+    /// without convergence. Every iterate from zero is a descent direction of the quadratic
+    /// model, so an early stop still gives the line search a descent direction.
+    fn solve_cg(&self, rows: &UpperRows, values: &[f64], rhs: &mut [f64], tolerance: f64) -> Result<usize, String> {
         let n = self.dofs;
         let (col_ptr, row_idx) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
         // Node b's diagonal block: the last entries of its three columns (b is its own last
@@ -302,7 +307,7 @@ impl TangentPattern {
             let step = rz / curvature;
             x.par_iter_mut().zip(&p).for_each(|(x, p)| *x += step * p);
             r.par_iter_mut().zip(&tp).for_each(|(r, tp)| *r -= step * tp);
-            if dot(&r, &r).sqrt() <= CG_TOLERANCE * b_norm {
+            if dot(&r, &r).sqrt() <= tolerance * b_norm {
                 rhs.copy_from_slice(&x);
                 return Ok(iteration);
             }
@@ -313,7 +318,7 @@ impl TangentPattern {
             p.par_iter_mut().zip(&z).for_each(|(p, z)| *p = z + beta * *p);
         }
         Err(format!(
-            "conjugate gradients did not reach a relative residual of {CG_TOLERANCE:e} in {CG_MAX_ITERATIONS} iterations"
+            "conjugate gradients did not reach a relative residual of {tolerance:e} in {CG_MAX_ITERATIONS} iterations"
         ))
     }
 

@@ -20,6 +20,27 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use variational::{Tangent, Update};
 
+/// The first Newton iteration's forcing term: the relative residual `|T d + R| / |R|` to
+/// which conjugate gradients solve (an inexact Newton method).
+pub const FORCING_FIRST: f64 = 0.1;
+/// The largest forcing term.
+pub const FORCING_MAX: f64 = 0.1;
+
+/// Eisenstat and Walker's second forcing term (SIAM J. Sci. Comput. 17, 16-32, 1996),
+/// `eta_k = 0.9 (|R_k| / |R_{k-1}|)^2`, kept from falling faster than `0.9 eta_{k-1}^2` while
+/// that is above 0.1: early iterations, far from the solution, are solved loosely, and the
+/// tolerance tightens as fast as Newton converges, so the iterations stay superlinear without
+/// solving the linear model beyond what the next residual can show.
+pub fn next_forcing(previous: f64, residual_ratio: f64) -> f64 {
+    let eta = 0.9 * residual_ratio * residual_ratio;
+    let safeguard = 0.9 * previous * previous;
+    if safeguard > 0.1 {
+        eta.max(safeguard)
+    } else {
+        eta
+    }
+}
+
 /// Why a Newton step failed (the caller cuts the step and retries).
 #[derive(Clone, Debug)]
 pub struct NewtonFailure {
@@ -145,11 +166,12 @@ impl Simulation {
     }
 
     /// The Newton direction at an evaluation: assemble `T = M/h + h alpha (1 - alpha) K`,
-    /// factorise and solve `T d = -R`.
+    /// factorise and solve `T d = -R` (conjugate gradients to `|T d + R| <= forcing |R|`).
     fn newton_direction(
         &self,
         setup: &NewtonSetup,
         e: &Evaluation,
+        forcing: f64,
     ) -> Result<(Vec<Vector3<f64>>, LinearSolve), NewtonFailure> {
         let pattern = self.tangent_pattern.as_ref().expect("built by newton_setup");
         let values = pattern.assemble(
@@ -162,7 +184,8 @@ impl Simulation {
             &setup.fixed,
         );
         let mut delta: Vec<f64> = e.residual.iter().flat_map(|r| [-r.x, -r.y, -r.z]).collect();
-        let solve = pattern.solve(&values, &mut delta).map_err(|cause| NewtonFailure { point: None, cause })?;
+        let solve =
+            pattern.solve(&values, &mut delta, forcing).map_err(|cause| NewtonFailure { point: None, cause })?;
         Ok((delta.chunks(3).map(|c| Vector3::new(c[0], c[1], c[2])).collect(), solve))
     }
 
@@ -172,7 +195,7 @@ impl Simulation {
     pub fn newton_iteration(&mut self, h: f64) -> Result<(usize, LinearSolve), NewtonFailure> {
         let setup = self.newton_setup(h)?;
         let e = self.evaluate_step(&self.predictor(h), &setup)?;
-        let (_, solve) = self.newton_direction(&setup, &e)?;
+        let (_, solve) = self.newton_direction(&setup, &e, 0.0)?;
         Ok((self.tangent_pattern.as_ref().expect("built by newton_setup").nonzeros(), solve))
     }
 
@@ -194,6 +217,7 @@ impl Simulation {
         let norm = |r: &[Vector3<f64>]| deterministic_sum(n, |a| r[a].norm_squared()).sqrt();
         let tolerance = self.settings.newton_tolerance;
         let mut history = vec![norm(&current.residual) / scale];
+        let mut forcing = FORCING_FIRST;
         loop {
             if *history.last().unwrap() <= tolerance {
                 break;
@@ -208,7 +232,14 @@ impl Simulation {
                     ),
                 });
             }
-            let (direction, _) = self.newton_direction(&setup, &current)?;
+            let r = history.len();
+            if r >= 2 {
+                forcing = next_forcing(forcing, history[r - 1] / history[r - 2]);
+            }
+            // No solve finer than the last iteration needs to reach the tolerance.
+            let forcing_used = forcing.max(0.5 * tolerance / history[r - 1]).min(FORCING_MAX);
+            let (direction, solve) = self.newton_direction(&setup, &current, forcing_used)?;
+            self.linear_iterations += solve.iterations;
             let slope = deterministic_sum(n, |a| current.residual[a].dot(&direction[a]));
             // Backtracking on Phi; near convergence Phi's decrease drowns in round-off, and a
             // step that lowers the residual is taken.

@@ -28,6 +28,7 @@ impl Simulation {
     /// due.
     pub fn advance(&mut self) -> Result<StepReport, SolverError> {
         let mut clock = StageClock::start();
+        self.linear_iterations = 0;
         let mut size = self.step_size()?;
         let mut distorted = 0;
         if let Some(stiffness) = size.stiffness.as_ref().filter(|_| size.mass_scaled_nodes > 0) {
@@ -63,6 +64,7 @@ impl Simulation {
             dt: committed.h,
             limiting_point: size.limiting_point,
             newton_iterations: committed.newton_iterations,
+            linear_iterations: self.linear_iterations,
             lme_iterations: r.lme_iterations,
             projection_iterations: r.projection_iterations,
             energy_defect: energy.map(|e| e.defect).unwrap_or(0.0),
@@ -187,6 +189,7 @@ impl Simulation {
             peak_added_mass: vec![0.0; case.bodies.len()],
             tangent_pattern: None,
             newton_residuals: Vec::new(),
+            linear_iterations: 0,
             energy_target: None,
             energy_root_failures: 0,
         };

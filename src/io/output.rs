@@ -12,7 +12,7 @@ use nalgebra::Vector3;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-pub const HISTORY_HEADER: &str = "step,time,dt,kinetic_energy,internal_energy,dissipated_energy,external_work,total_energy,momentum_x,momentum_y,momentum_z,angular_momentum_x,angular_momentum_y,angular_momentum_z,newton_iterations,energy_defect,limiting_point,lme_iterations,projection_iterations,failures,contact_fallbacks,mass_scaled_nodes,discrete_energy,plastic_work,erosion_energy,heating_energy,contact_energy,transfer_energy,mass_scaling_energy,wall_work";
+pub const HISTORY_HEADER: &str = "step,time,dt,kinetic_energy,internal_energy,dissipated_energy,external_work,total_energy,momentum_x,momentum_y,momentum_z,angular_momentum_x,angular_momentum_y,angular_momentum_z,newton_iterations,energy_defect,limiting_point,lme_iterations,projection_iterations,failures,contact_fallbacks,mass_scaled_nodes,discrete_energy,plastic_work,erosion_energy,heating_energy,contact_energy,transfer_energy,mass_scaling_energy,wall_work,linear_iterations";
 pub const BODIES_HEADER: &str = "time,body,mass,com_x,com_y,com_z,velocity_x,velocity_y,velocity_z,failed_points";
 
 /// The entries of an output directory a run writes into, files or directories.
@@ -118,7 +118,7 @@ impl OutputWriter {
         self.history_rows += 1;
         let _ = writeln!(
             self.history,
-            "{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{},{:.17e},{},{},{},{},{},{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e}",
+            "{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{},{:.17e},{},{},{},{},{},{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{}",
             sim.step,
             sim.time,
             report.dt,
@@ -149,6 +149,7 @@ impl OutputWriter {
             d.accounts.transfer,
             d.accounts.mass_scaling,
             d.accounts.wall_work,
+            report.linear_iterations,
         );
     }
 
