@@ -1,6 +1,6 @@
 //! One Newton iteration of the variational mode (constitutive updates with tangents,
-//! assembly of the sparse tangent, then the linear solve: numeric Cholesky with the symbolic
-//! analysis reused, or preconditioned conjugate gradients) on an elastic block at gamma = 4,
+//! assembly of the sparse tangent and numeric Cholesky with the symbolic analysis reused, or
+//! preconditioned conjugate gradients on the unassembled tangent) on an elastic block at gamma = 4,
 //! at a step ten times the explicit one, for about 10k, 50k and 200k unknowns (the direct
 //! solver at 200k only with `OTM_NEWTON_200K=1`: it needs minutes and several GiB), with the
 //! time and the tangent's stored entries per size, and one variational step at 10x the
@@ -36,13 +36,16 @@ fn newton_iteration(c: &mut Criterion) {
             let h = 10.0 * sim.stable_step().0;
             let start = std::time::Instant::now();
             let (nonzeros, solve) = sim.newton_iteration(h).unwrap();
+            let stored = if solver == "direct" {
+                format!("{nonzeros} stored tangent entries ({:.1} MB of values)", nonzeros as f64 * 8.0 / 1e6)
+            } else {
+                "the tangent applied unassembled".to_string()
+            };
             eprintln!(
-                "{solver} {label}: {} unknowns, {} stored tangent entries ({:.1} MB of values), {} cg iterations, first iteration (with the pattern{}) {:.2} s",
+                "{solver} {label}: {} unknowns, {stored}, {} cg iterations, first iteration{} {:.2} s",
                 3 * sim.nodes.len(),
-                nonzeros,
-                nonzeros as f64 * 8.0 / 1e6,
                 solve.iterations,
-                if solver == "direct" { " and the symbolic analysis" } else { "" },
+                if solver == "direct" { " (with the pattern and the symbolic analysis)" } else { "" },
                 start.elapsed().as_secs_f64()
             );
             group.bench_function(BenchmarkId::new("unknowns", label), |b| b.iter(|| sim.newton_iteration(h).unwrap()));

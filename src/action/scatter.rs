@@ -97,6 +97,21 @@ impl ShapeFunctions {
         shared
     }
 
+    /// `sum_a v_a (x) grad N_a` at every material point (the gradient of a nodal field).
+    pub fn nodal_gradients(&self, nodal: &[Vector3<f64>]) -> Vec<Matrix3<f64>> {
+        let h = &self.neighbourhoods;
+        (0..h.point_offsets.len() - 1)
+            .into_par_iter()
+            .map(|p| {
+                let mut gradient = Matrix3::zeros();
+                for k in h.pairs(p) {
+                    add_outer(&mut gradient, &nodal[h.pair_node[k] as usize], &self.gradient[k]);
+                }
+                gradient
+            })
+            .collect()
+    }
+
     /// The step mapping at nodal positions `x`: `(x_p, grad phi = sum_a x_a (x) grad N_a)`.
     pub fn map_points(&self, x: &[Vector3<f64>]) -> (Vec<Vector3<f64>>, Vec<Matrix3<f64>>) {
         let h = &self.neighbourhoods;

@@ -11,12 +11,13 @@
 //! the material points of its node in a fixed order: deterministic for any thread count).
 //!
 //! Two linear solvers (`solver.linear_solver`): the direct sparse Cholesky (LU when the
-//! tangent is indefinite), and preconditioned conjugate gradients, whose cost grows like the
-//! number of unknowns where the factorisation's grows like its square.
+//! tangent is indefinite) on the assembled upper triangle, and preconditioned conjugate
+//! gradients on the tangent applied without assembling it ([`MatrixFreeTangent`]), whose
+//! cost grows like the number of unknowns where the factorisation's grows like its square,
+//! and which needs neither the pattern nor an assembly.
 
 use super::interpolation::ShapeFunctions;
 use super::scatter::deterministic_sum;
-use crate::case::LinearSolver;
 use crate::kinematics::neighbourhoods::NodePairs;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
@@ -34,22 +35,7 @@ pub struct TangentPattern {
     /// The node -> pair transpose of the neighbourhoods the pattern was built from.
     node_pairs: NodePairs,
     symbolic: SymbolicSparseColMat<usize>,
-    /// The direct solver's symbolic Cholesky, or conjugate gradients' row access.
-    solver: Solver,
-}
-
-enum Solver {
-    Direct(SymbolicLlt<usize>),
-    ConjugateGradients(UpperRows),
-}
-
-/// Row access to the stored upper triangle (its strictly upper entries, by row): the product
-/// `T x = U^T x + (U - D) x` is then a gather per row, parallel and deterministic.
-struct UpperRows {
-    offsets: Vec<usize>,
-    column: Vec<u32>,
-    /// Index of the entry in the column-major values.
-    entry: Vec<u32>,
+    cholesky: SymbolicLlt<usize>,
 }
 
 /// The finest relative residual `|T x - b| / |b|` conjugate gradients are asked for (the
@@ -68,8 +54,9 @@ pub struct LinearSolve {
 }
 
 impl TangentPattern {
-    /// The pattern of the current neighbourhoods over `n_nodes` nodes.
-    pub fn new(shape: &ShapeFunctions, n_nodes: usize, linear_solver: LinearSolver) -> Result<Self, String> {
+    /// The pattern of the current neighbourhoods over `n_nodes` nodes, and its symbolic
+    /// Cholesky factorisation.
+    pub fn new(shape: &ShapeFunctions, n_nodes: usize) -> Result<Self, String> {
         // Sequential factorisation: faer's parallel supernodal kernels split work by the thread
         // count (results must not depend on it), and Seq was also the faster here
         // (shared/CRATES.md).
@@ -115,20 +102,8 @@ impl TangentPattern {
             }
         }
         let symbolic = SymbolicSparseColMat::new_checked(dofs, dofs, col_ptr, None, row_idx);
-        let solver = match linear_solver {
-            LinearSolver::Direct => {
-                Solver::Direct(SymbolicLlt::try_new(symbolic.as_ref(), Side::Upper).map_err(|e| format!("{e:?}"))?)
-            }
-            LinearSolver::Cg => {
-                if symbolic.row_idx().len() > u32::MAX as usize {
-                    return Err(
-                        "the tangent has more than 2^32 stored entries: too large for the cg solver's row index".into(),
-                    );
-                }
-                Solver::ConjugateGradients(UpperRows::of(&symbolic))
-            }
-        };
-        Ok(Self { dofs, offsets, adjacency, node_pairs, symbolic, solver })
+        let cholesky = SymbolicLlt::try_new(symbolic.as_ref(), Side::Upper).map_err(|e| format!("{e:?}"))?;
+        Ok(Self { dofs, offsets, adjacency, node_pairs, symbolic, cholesky })
     }
 
     /// Stored entries (upper triangle).
@@ -225,113 +200,32 @@ impl TangentPattern {
         columns.into_iter().flatten().collect()
     }
 
-    /// Solve `T x = rhs` in place with the pattern's solver; conjugate gradients stop at the
-    /// relative residual `forcing` (at least `CG_TOLERANCE`: an inexact Newton step), the
-    /// direct solver is exact.
-    pub fn solve(&self, values: &[f64], rhs: &mut [f64], forcing: f64) -> Result<LinearSolve, String> {
-        match &self.solver {
-            Solver::Direct(cholesky) => {
-                self.solve_direct(cholesky, values, rhs).map(|lu| LinearSolve { lu, iterations: 0 })
-            }
-            Solver::ConjugateGradients(rows) => self
-                .solve_cg(rows, values, rhs, forcing.max(CG_TOLERANCE))
-                .map(|iterations| LinearSolve { lu: false, iterations }),
-        }
-    }
-
-    /// `y = T x` from the stored upper triangle.
-    fn multiply(&self, rows: &UpperRows, values: &[f64], x: &[f64], y: &mut [f64]) {
+    /// `T x` from the stored upper triangle (serial: for checks, not for the solve).
+    pub fn multiply(&self, values: &[f64], x: &[f64]) -> Vec<f64> {
         let (col_ptr, row_idx) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
-        y.par_iter_mut().enumerate().with_min_len(1024).for_each(|(r, y)| {
-            let lower: f64 = (col_ptr[r]..col_ptr[r + 1]).map(|k| values[k] * x[row_idx[k]]).sum();
-            let upper: f64 = (rows.offsets[r]..rows.offsets[r + 1])
-                .map(|k| values[rows.entry[k] as usize] * x[rows.column[k] as usize])
-                .sum();
-            *y = lower + upper;
-        });
-    }
-
-    /// Conjugate gradients from zero with the inverted 3x3 diagonal blocks of the nodes as
-    /// preconditioner, to the relative residual `tolerance`. Returns the iterations; fails on
-    /// a direction of non-positive curvature (the tangent is not positive definite) or
-    /// without convergence. Every iterate from zero is a descent direction of the quadratic
-    /// model, so an early stop still gives the line search a descent direction.
-    fn solve_cg(&self, rows: &UpperRows, values: &[f64], rhs: &mut [f64], tolerance: f64) -> Result<usize, String> {
-        let n = self.dofs;
-        let (col_ptr, row_idx) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
-        // Node b's diagonal block: the last entries of its three columns (b is its own last
-        // adjacent node).
-        let preconditioner: Vec<Matrix3<f64>> = (0..n / 3)
-            .into_par_iter()
-            .map(|b| {
-                let mut block = Matrix3::zeros();
-                for j in 0..3 {
-                    let end = col_ptr[3 * b + j + 1];
-                    for (k, i) in (end - (j + 1)..end).zip(0..=j) {
-                        debug_assert_eq!(row_idx[k], 3 * b + i);
-                        block[(i, j)] = values[k];
-                        block[(j, i)] = values[k];
-                    }
+        let mut y = vec![0.0; self.dofs];
+        for column in 0..self.dofs {
+            for k in col_ptr[column]..col_ptr[column + 1] {
+                let row = row_idx[k];
+                y[row] += values[k] * x[column];
+                if row != column {
+                    y[column] += values[k] * x[row];
                 }
-                block.try_inverse().unwrap_or_else(|| {
-                    Matrix3::from_diagonal(&block.diagonal().map(|d| if d != 0.0 { 1.0 / d } else { 0.0 }))
-                })
-            })
-            .collect();
-        let precondition = |r: &[f64], z: &mut [f64]| {
-            z.par_chunks_mut(3).zip(r.par_chunks(3)).zip(&preconditioner).for_each(|((z, r), m)| {
-                let v = m * Vector3::new(r[0], r[1], r[2]);
-                z.copy_from_slice(v.as_slice());
-            });
-        };
-        let dot = |a: &[f64], b: &[f64]| deterministic_sum(n, |i| a[i] * b[i]);
-        let b_norm = dot(rhs, rhs).sqrt();
-        let mut x = vec![0.0; n];
-        if b_norm == 0.0 {
-            return Ok(0);
-        }
-        let mut r = rhs.to_vec();
-        let mut z = vec![0.0; n];
-        precondition(&r, &mut z);
-        let mut p = z.clone();
-        let mut rz = dot(&r, &z);
-        let mut tp = vec![0.0; n];
-        for iteration in 1..=CG_MAX_ITERATIONS {
-            self.multiply(rows, values, &p, &mut tp);
-            let curvature = dot(&p, &tp);
-            if !(curvature > 0.0) {
-                return Err(format!(
-                    "conjugate gradients met a direction of non-positive curvature at iteration {iteration}: the tangent is not positive definite"
-                ));
             }
-            let step = rz / curvature;
-            x.par_iter_mut().zip(&p).for_each(|(x, p)| *x += step * p);
-            r.par_iter_mut().zip(&tp).for_each(|(r, tp)| *r -= step * tp);
-            if dot(&r, &r).sqrt() <= tolerance * b_norm {
-                rhs.copy_from_slice(&x);
-                return Ok(iteration);
-            }
-            precondition(&r, &mut z);
-            let rz_next = dot(&r, &z);
-            let beta = rz_next / rz;
-            rz = rz_next;
-            p.par_iter_mut().zip(&z).for_each(|(p, z)| *p = z + beta * *p);
         }
-        Err(format!(
-            "conjugate gradients did not reach a relative residual of {tolerance:e} in {CG_MAX_ITERATIONS} iterations"
-        ))
+        y
     }
 
     /// Factorise `values` (Cholesky with the stored symbolic analysis) and solve `T x = rhs`
     /// in place; when `T` is not positive definite (a material softening, a buckling mode),
-    /// sparse LU with partial pivoting on the full matrix. Returns whether LU was needed.
-    fn solve_direct(&self, cholesky: &SymbolicLlt<usize>, values: &[f64], rhs: &mut [f64]) -> Result<bool, String> {
+    /// sparse LU with partial pivoting on the full matrix.
+    pub fn solve(&self, values: &[f64], rhs: &mut [f64]) -> Result<LinearSolve, String> {
         use faer::prelude::Solve;
         let matrix = SparseColMatRef::new(self.symbolic.as_ref(), values);
         let mut b = faer::MatMut::from_column_major_slice_mut(rhs, self.dofs, 1);
-        if let Ok(llt) = Llt::try_new_with_symbolic(cholesky.clone(), matrix, Side::Upper) {
+        if let Ok(llt) = Llt::try_new_with_symbolic(self.cholesky.clone(), matrix, Side::Upper) {
             llt.solve_in_place(b.as_mut());
-            return Ok(false);
+            return Ok(LinearSolve { lu: false, iterations: 0 });
         }
         let (col_ptr, row_idx) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
         let mut entries = Vec::with_capacity(2 * values.len());
@@ -348,38 +242,146 @@ impl TangentPattern {
             .map_err(|e| format!("assembling the full tangent: {e:?}"))?;
         let lu = full.sp_lu().map_err(|e| format!("the tangent is singular ({e:?})"))?;
         lu.solve_in_place(b.as_mut());
-        Ok(true)
+        Ok(LinearSolve { lu: true, iterations: 0 })
     }
 }
 
-impl UpperRows {
-    /// The strictly upper entries of the column-major pattern, by row.
-    fn of(symbolic: &SymbolicSparseColMat<usize>) -> Self {
-        let (col_ptr, row_idx) = (symbolic.col_ptr(), symbolic.row_idx());
-        let n = col_ptr.len() - 1;
-        let mut offsets = vec![0usize; n + 1];
-        for column in 0..n {
-            for &row in &row_idx[col_ptr[column]..col_ptr[column + 1]] {
-                if row != column {
-                    offsets[row + 1] += 1;
+/// The tangent `T = M/h + c K` as an operator, never assembled: `K d` is, per material point,
+/// `dF_p = (sum_a d_a (x) grad N_a) F_{p,r}`, `dP_p = C_p : dF_p`, then the force gather of
+/// `V_p0 dP_p F_{p,r}^T` (the step mapping and the force gather of the explicit step applied
+/// to the increment). Held dofs (`fixed[3 a + i]`) act as rows and columns of the identity
+/// times `m_a / h`, as in the assembled tangent. Both passes are in a fixed order: the product
+/// does not depend on the thread count.
+pub struct MatrixFreeTangent<'a> {
+    pub shape: &'a ShapeFunctions,
+    pub deformation_at_reconnection: &'a [Matrix3<f64>],
+    pub reference_volume: &'a [f64],
+    pub material_tangent: &'a [Tangent],
+    pub mass_over_h: &'a [f64],
+    pub c: f64,
+    pub fixed: &'a [bool],
+}
+
+impl MatrixFreeTangent<'_> {
+    /// `T x` for `x` in dof order (`3 a + i`).
+    pub fn apply(&self, x: &[f64]) -> Vec<f64> {
+        let n = self.mass_over_h.len();
+        let free: Vec<Vector3<f64>> = (0..n)
+            .into_par_iter()
+            .map(|a| Vector3::from_fn(|i, _| if self.fixed[3 * a + i] { 0.0 } else { x[3 * a + i] }))
+            .collect();
+        let gradients = self.shape.nodal_gradients(&free);
+        let stress: Vec<Matrix3<f64>> = gradients
+            .par_iter()
+            .enumerate()
+            .map(|(p, g)| {
+                let fr = &self.deformation_at_reconnection[p];
+                let df = g * fr;
+                let dp = self.material_tangent[p] * nalgebra::SVector::<f64, 9>::from_column_slice(df.as_slice());
+                Matrix3::from_column_slice(dp.as_slice()) * fr.transpose() * self.reference_volume[p]
+            })
+            .collect();
+        // internal_force is -sum_p T_p grad N_a: minus K d.
+        let minus_kd = self.shape.internal_force(&stress, n);
+        (0..3 * n)
+            .into_par_iter()
+            .map(|d| {
+                let m = self.mass_over_h[d / 3];
+                if self.fixed[d] {
+                    m.max(f64::MIN_POSITIVE) * x[d]
+                } else {
+                    m * x[d] - self.c * minus_kd[d / 3][d % 3]
                 }
-            }
-        }
-        for r in 0..n {
-            offsets[r + 1] += offsets[r];
-        }
-        let mut next = offsets.clone();
-        let mut column_of = vec![0u32; offsets[n]];
-        let mut entry = vec![0u32; offsets[n]];
-        for column in 0..n {
-            for (k, &row) in row_idx.iter().enumerate().take(col_ptr[column + 1]).skip(col_ptr[column]) {
-                if row != column {
-                    column_of[next[row]] = column as u32;
-                    entry[next[row]] = k as u32;
-                    next[row] += 1;
+            })
+            .collect()
+    }
+
+    /// The nodes' 3x3 diagonal blocks of `T`, inverted (the block-Jacobi preconditioner; a
+    /// singular block, a node no point holds, is inverted on its diagonal's non-zeros).
+    pub fn inverse_diagonal_blocks(&self) -> Vec<Matrix3<f64>> {
+        let shape = self.shape;
+        let blocks = shape.scatter(self.mass_over_h.len(), |p, k| {
+            let g = self.deformation_at_reconnection[p].transpose() * shape.gradient[k];
+            let cp = &self.material_tangent[p];
+            Matrix3::from_fn(|i, j| {
+                let mut s = 0.0;
+                for jj in 0..3 {
+                    for l in 0..3 {
+                        s += g[jj] * cp[(i + 3 * jj, j + 3 * l)] * g[l];
+                    }
                 }
-            }
+                s * self.reference_volume[p]
+            })
+        });
+        blocks
+            .par_iter()
+            .enumerate()
+            .map(|(a, k)| {
+                let block = Matrix3::from_fn(|i, j| {
+                    let (row, column) = (3 * a + i, 3 * a + j);
+                    match (self.fixed[row] || self.fixed[column], i == j) {
+                        (true, true) => self.mass_over_h[a].max(f64::MIN_POSITIVE),
+                        (true, false) => 0.0,
+                        (false, diagonal) => self.c * k[(i, j)] + if diagonal { self.mass_over_h[a] } else { 0.0 },
+                    }
+                });
+                block.try_inverse().unwrap_or_else(|| {
+                    Matrix3::from_diagonal(&block.diagonal().map(|d| if d != 0.0 { 1.0 / d } else { 0.0 }))
+                })
+            })
+            .collect()
+    }
+
+    /// Solve `T x = rhs` in place by conjugate gradients from zero, preconditioned by the
+    /// nodes' diagonal blocks, to the relative residual `tolerance` (at least
+    /// [`CG_TOLERANCE`]). Returns the iterations; fails on a direction of non-positive
+    /// curvature (the tangent is not positive definite) or without convergence. Every iterate
+    /// from zero is a descent direction of the quadratic model, so an early stop (an inexact
+    /// Newton step) still gives the line search a descent direction.
+    pub fn solve(&self, rhs: &mut [f64], tolerance: f64) -> Result<LinearSolve, String> {
+        let tolerance = tolerance.max(CG_TOLERANCE);
+        let n = rhs.len();
+        let preconditioner = self.inverse_diagonal_blocks();
+        let precondition = |r: &[f64], z: &mut [f64]| {
+            z.par_chunks_mut(3).zip(r.par_chunks(3)).zip(&preconditioner).for_each(|((z, r), m)| {
+                let v = m * Vector3::new(r[0], r[1], r[2]);
+                z.copy_from_slice(v.as_slice());
+            });
+        };
+        let dot = |a: &[f64], b: &[f64]| deterministic_sum(n, |i| a[i] * b[i]);
+        let b_norm = dot(rhs, rhs).sqrt();
+        let mut x = vec![0.0; n];
+        if b_norm == 0.0 {
+            return Ok(LinearSolve { lu: false, iterations: 0 });
         }
-        Self { offsets, column: column_of, entry }
+        let mut r = rhs.to_vec();
+        let mut z = vec![0.0; n];
+        precondition(&r, &mut z);
+        let mut p = z.clone();
+        let mut rz = dot(&r, &z);
+        for iteration in 1..=CG_MAX_ITERATIONS {
+            let tp = self.apply(&p);
+            let curvature = dot(&p, &tp);
+            if !(curvature > 0.0) {
+                return Err(format!(
+                    "conjugate gradients met a direction of non-positive curvature at iteration {iteration}: the tangent is not positive definite"
+                ));
+            }
+            let step = rz / curvature;
+            x.par_iter_mut().zip(&p).for_each(|(x, p)| *x += step * p);
+            r.par_iter_mut().zip(&tp).for_each(|(r, tp)| *r -= step * tp);
+            if dot(&r, &r).sqrt() <= tolerance * b_norm {
+                rhs.copy_from_slice(&x);
+                return Ok(LinearSolve { lu: false, iterations: iteration });
+            }
+            precondition(&r, &mut z);
+            let rz_next = dot(&r, &z);
+            let beta = rz_next / rz;
+            rz = rz_next;
+            p.par_iter_mut().zip(&z).for_each(|(p, z)| *p = z + beta * *p);
+        }
+        Err(format!(
+            "conjugate gradients did not reach a relative residual of {tolerance:e} in {CG_MAX_ITERATIONS} iterations"
+        ))
     }
 }

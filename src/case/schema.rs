@@ -111,10 +111,11 @@ pub enum LinearSolver {
     /// when the tangent is not positive definite. Exact; its cost grows like N^2 in 3-D.
     #[default]
     Direct,
-    /// Conjugate gradients with the nodes' 3x3 diagonal blocks as preconditioner. A dynamic
-    /// step's tangent `M/h + c K` is dominated by the mass at moderate steps, so the iterations
-    /// hardly grow with N and the cost grows like N; an indefinite tangent fails the Newton
-    /// step, which is then cut.
+    /// Conjugate gradients on the tangent applied without assembling it, with the nodes' 3x3
+    /// diagonal blocks as preconditioner, each Newton iteration solved to an Eisenstat-Walker
+    /// forcing term. A dynamic step's tangent `M/h + c K` is dominated by the mass at moderate
+    /// steps, so the iterations hardly grow with N and the cost grows like N; an indefinite
+    /// tangent fails the Newton step, which is then cut.
     Cg,
 }
 

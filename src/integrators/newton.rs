@@ -12,7 +12,8 @@
 use super::trial::StepKernel;
 use crate::action::quadrature::Quadrature;
 use crate::action::scatter::deterministic_sum;
-use crate::action::tangent::{LinearSolve, TangentPattern};
+use crate::action::tangent::{LinearSolve, MatrixFreeTangent, TangentPattern};
+use crate::case::LinearSolver;
 use crate::diagnostics::{Stage, StageClock};
 use crate::physics::boundary::Constraint;
 use crate::simulation::Simulation;
@@ -62,6 +63,8 @@ struct NewtonSetup {
 
 /// One evaluation of the step's equations at a trial `y`.
 struct Evaluation {
+    /// The material points' updates at `F(x_alpha)`.
+    updates: Vec<Update>,
     tangents: Vec<Tangent>,
     /// `f(x_alpha)`: internal plus external nodal forces.
     force: Vec<Vector3<f64>>,
@@ -98,15 +101,16 @@ impl Simulation {
     }
 
     /// What every Newton iteration of a step of size `h` shares: the quadrature point, the held
-    /// dofs, `p_k`, the external forces and `M/h`; the tangent's pattern is built if missing.
+    /// dofs, `p_k`, the external forces and `M/h`; the direct solver's tangent pattern is built
+    /// if missing.
     fn newton_setup(&mut self, h: f64) -> Result<NewtonSetup, NewtonFailure> {
         let alpha = match self.settings.quadrature {
             Quadrature::AlphaPoint(a) => a,
             Quadrature::Trapezoidal => 0.5,
         };
         let fixed = self.held_dofs()?;
-        if self.tangent_pattern.is_none() {
-            let pattern = TangentPattern::new(&self.shape, self.nodes.len(), self.settings.linear_solver)
+        if self.tangent_pattern.is_none() && self.settings.linear_solver == LinearSolver::Direct {
+            let pattern = TangentPattern::new(&self.shape, self.nodes.len())
                 .map_err(|cause| NewtonFailure { point: None, cause })?;
             self.tangent_pattern = Some(pattern);
         }
@@ -122,7 +126,7 @@ impl Simulation {
     }
 
     /// The predictor `y = x_k + h v_k` (admissible: `v_k` is).
-    fn predictor(&self, h: f64) -> Vec<Vector3<f64>> {
+    pub fn predictor(&self, h: f64) -> Vec<Vector3<f64>> {
         self.nodes.position.iter().zip(&self.nodes.velocity).map(|(x, v)| x + v * h).collect()
     }
 
@@ -162,19 +166,25 @@ impl Simulation {
         let functional =
             deterministic_sum(n, |a| 0.5 * m[a] * (y[a] - x[a]).norm_squared() / h - momentum[a].dot(&(y[a] - x[a])))
                 + h * (1.0 - alpha) / alpha * energy;
-        Ok(Evaluation { tangents, force, residual, functional, material_energy })
+        Ok(Evaluation { updates, tangents, force, residual, functional, material_energy })
     }
 
-    /// The Newton direction at an evaluation: assemble `T = M/h + h alpha (1 - alpha) K`,
-    /// factorise and solve `T d = -R` (conjugate gradients to `|T d + R| <= forcing |R|`).
-    fn newton_direction(
-        &self,
-        setup: &NewtonSetup,
-        e: &Evaluation,
-        forcing: f64,
-    ) -> Result<(Vec<Vector3<f64>>, LinearSolve), NewtonFailure> {
-        let pattern = self.tangent_pattern.as_ref().expect("built by newton_setup");
-        let values = pattern.assemble(
+    /// The tangent at an evaluation as an operator (conjugate gradients').
+    fn matrix_free_tangent<'a>(&'a self, setup: &'a NewtonSetup, e: &'a Evaluation) -> MatrixFreeTangent<'a> {
+        MatrixFreeTangent {
+            shape: &self.shape,
+            deformation_at_reconnection: &self.points.deformation_at_reconnection,
+            reference_volume: &self.points.reference_volume,
+            material_tangent: &e.tangents,
+            mass_over_h: &setup.mass_over_h,
+            c: setup.h * setup.alpha * (1.0 - setup.alpha),
+            fixed: &setup.fixed,
+        }
+    }
+
+    /// The direct solver's assembled tangent values at an evaluation.
+    fn assembled_tangent(&self, setup: &NewtonSetup, e: &Evaluation) -> Vec<f64> {
+        self.tangent_pattern.as_ref().expect("built by newton_setup").assemble(
             &self.shape,
             &self.points.deformation_at_reconnection,
             &self.points.reference_volume,
@@ -182,21 +192,61 @@ impl Simulation {
             &setup.mass_over_h,
             setup.h * setup.alpha * (1.0 - setup.alpha),
             &setup.fixed,
-        );
+        )
+    }
+
+    /// The Newton direction at an evaluation: `T d = -R` with `T = M/h + h alpha (1 - alpha)
+    /// K`, assembled, factorised and solved (direct), or by conjugate gradients on the
+    /// operator to `|T d + R| <= forcing |R|`.
+    fn newton_direction(
+        &self,
+        setup: &NewtonSetup,
+        e: &Evaluation,
+        forcing: f64,
+    ) -> Result<(Vec<Vector3<f64>>, LinearSolve), NewtonFailure> {
         let mut delta: Vec<f64> = e.residual.iter().flat_map(|r| [-r.x, -r.y, -r.z]).collect();
-        let solve =
-            pattern.solve(&values, &mut delta, forcing).map_err(|cause| NewtonFailure { point: None, cause })?;
+        let solve = match self.settings.linear_solver {
+            LinearSolver::Direct => {
+                let values = self.assembled_tangent(setup, e);
+                self.tangent_pattern.as_ref().expect("built by newton_setup").solve(&values, &mut delta)
+            }
+            LinearSolver::Cg => self.matrix_free_tangent(setup, e).solve(&mut delta, forcing),
+        }
+        .map_err(|cause| NewtonFailure { point: None, cause })?;
         Ok((delta.chunks(3).map(|c| Vector3::new(c[0], c[1], c[2])).collect(), solve))
     }
 
-    /// One Newton iteration from the predictor, for benchmarks: evaluation with tangents,
-    /// assembly, numeric factorisation and solve. Returns the tangent's stored entries and
-    /// what the linear solve did.
+    /// The step's residual `R(y)` and the tangent's product `T(y) d`, the operator's and (with
+    /// the direct solver) the assembled matrix's, at a step of size `h`: for checking the
+    /// tangent against differences of the residual.
+    #[allow(clippy::type_complexity)]
+    pub fn residual_and_tangent_product(
+        &mut self,
+        h: f64,
+        y: &[Vector3<f64>],
+        d: &[Vector3<f64>],
+    ) -> Result<(Vec<Vector3<f64>>, Vec<Vector3<f64>>, Option<Vec<Vector3<f64>>>), NewtonFailure> {
+        let setup = self.newton_setup(h)?;
+        let e = self.evaluate_step(y, &setup)?;
+        let flat: Vec<f64> = d.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
+        let to_vectors = |f: Vec<f64>| f.chunks(3).map(|c| Vector3::new(c[0], c[1], c[2])).collect::<Vec<_>>();
+        let operator = to_vectors(self.matrix_free_tangent(&setup, &e).apply(&flat));
+        let assembled = self
+            .tangent_pattern
+            .as_ref()
+            .map(|pattern| to_vectors(pattern.multiply(&self.assembled_tangent(&setup, &e), &flat)));
+        Ok((e.residual, operator, assembled))
+    }
+
+    /// One Newton iteration from the predictor, for benchmarks: evaluation with tangents, then
+    /// assembly, numeric factorisation and solve (direct) or conjugate gradients to 1e-10 on
+    /// the operator. Returns the tangent's stored entries (0 unassembled) and what the
+    /// linear solve did.
     pub fn newton_iteration(&mut self, h: f64) -> Result<(usize, LinearSolve), NewtonFailure> {
         let setup = self.newton_setup(h)?;
         let e = self.evaluate_step(&self.predictor(h), &setup)?;
         let (_, solve) = self.newton_direction(&setup, &e, 0.0)?;
-        Ok((self.tangent_pattern.as_ref().expect("built by newton_setup").nonzeros(), solve))
+        Ok((self.tangent_pattern.as_ref().map_or(0, |p| p.nonzeros()), solve))
     }
 
     /// Newton on `R(y) = 0` for one step of size `h` with a line search on `Phi`. Returns the
@@ -279,11 +329,36 @@ impl Simulation {
             .map(|a| if m[a] > 0.0 { (y[a] - x[a]) / h + current.force[a] * (h * alpha / m[a]) } else { v[a] })
             .collect();
         self.constraints.apply(&mut velocity);
-        // The committed state: the return at the end-of-step deformation (exact for elastic
-        // materials; the midpoint rule governs the mechanical potential).
+        // The committed internal variables are those of the updates at x_alpha, the functional
+        // that was minimised (what they dissipated is what the step booked); the stress and
+        // stored energy are their response at the end of the step, F(x_{k+1}), with them held.
+        // A return at F(x_{k+1}) instead (the earlier choice) is a second, different update
+        // of the same step: on the default case it gained 0.3 J over the run, 0.0035 J a step.
         let (point_position, deformation) = self.step_mapping(&y);
-        let (updates, kept_going) =
-            self.constitutive_updates(&deformation, h).map_err(|e| NewtonFailure { point: e.point, cause: e.cause })?;
+        let p = &self.points;
+        let at_alpha = current.updates;
+        let updates: Vec<Update> = (0..p.len())
+            .into_par_iter()
+            .map(|i| {
+                if p.failed[i] {
+                    return Ok(self.inert_update(i));
+                }
+                let flowed = &at_alpha[i];
+                let end = self.materials[p.material[i] as usize]
+                    .frozen_response(&deformation[i], &flowed.state, h)
+                    .map_err(|e| NewtonFailure { point: Some(i), cause: format!("at the end of the step: {e}") })?;
+                Ok(Update {
+                    state: flowed.state,
+                    dissipated_energy: flowed.dissipated_energy,
+                    dissipation_potential: flowed.dissipation_potential,
+                    heating_energy: flowed.heating_energy,
+                    plastic_power: flowed.plastic_power,
+                    tensile_energy: flowed.tensile_energy,
+                    ..end
+                })
+            })
+            .collect::<Result<_, NewtonFailure>>()?;
+        let kept_going = Vec::new();
         let NewtonSetup { external, .. } = setup;
         let (first_piola, force) = self.forces_of(&updates, &external);
         let external_work = deterministic_sum(n, |a| external[a].dot(&(y[a] - x[a])));

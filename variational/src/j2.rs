@@ -339,14 +339,16 @@ impl J2Thermoviscoplastic {
         Ok((x.map(|l2| 0.5 * l2.max(f64::MIN_POSITIVE).ln()), directions, fp_inv, x))
     }
 
-    /// The update with the Newton or Clarabel route for the plastic increment, and on request
-    /// the closed-form consistent tangent (see [`Material::tangent`] below for the formulas).
+    /// The update with the Newton or Clarabel route for the plastic increment (none when
+    /// `frozen`: the elastic response of the state), and on request the closed-form
+    /// consistent tangent (see [`Material::tangent`] below for the formulas).
     fn update_with(
         &self,
         f: &Matrix3<f64>,
         state: &InternalState,
         step: f64,
         tangent_out: Option<&mut crate::Tangent>,
+        frozen: bool,
     ) -> Result<Update, MaterialError> {
         check_update_input(f, state, step)?;
         if step <= 0.0 {
@@ -363,6 +365,7 @@ impl J2Thermoviscoplastic {
         let q_trial = (1.5f64).sqrt() * 2.0 * shear * dev_norm;
         let law = self.flow_law(state.plastic_strain, step, temperature);
         let (increment, newton_slope) = match self.route {
+            _ if frozen => (0.0, None),
             UpdateRoute::Newton => {
                 let r = self.radial_return_with(&law, q_trial, shear)?;
                 (r.increment, Some(r.slope))
@@ -544,7 +547,7 @@ impl Material for J2Thermoviscoplastic {
     }
 
     fn update(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<Update, MaterialError> {
-        self.update_with(f, state, step, None)
+        self.update_with(f, state, step, None, false)
     }
 
     /// Closed-form consistent tangent. With `b = F C_p^{-1} F^T = sum x_i n_i n_i^T`,
@@ -556,7 +559,7 @@ impl Material for J2Thermoviscoplastic {
     /// equal `x`), and `dP = d tau F^{-T} - tau F^{-T} dF^T F^{-T}`.
     fn tangent(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<crate::Tangent, MaterialError> {
         let mut tangent = crate::Tangent::zeros();
-        self.update_with(f, state, step, Some(&mut tangent))?;
+        self.update_with(f, state, step, Some(&mut tangent), false)?;
         Ok(tangent)
     }
 
@@ -567,7 +570,13 @@ impl Material for J2Thermoviscoplastic {
         step: f64,
         tangent: &mut crate::Tangent,
     ) -> Result<Update, MaterialError> {
-        self.update_with(f, state, step, Some(tangent))
+        self.update_with(f, state, step, Some(tangent), false)
+    }
+
+    fn frozen_response(&self, f: &Matrix3<f64>, state: &InternalState, step: f64) -> Result<Update, MaterialError> {
+        let mut response = self.update_with(f, state, step, None, true)?;
+        response.state = *state;
+        Ok(response)
     }
 
     fn melting_temperature(&self) -> Option<f64> {

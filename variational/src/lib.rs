@@ -104,6 +104,20 @@ pub trait Material: Send + Sync + std::fmt::Debug {
         step: f64,
     ) -> Result<Update, MaterialError>;
 
+    /// The response at `F` with the internal variables of `state` held (no flow, no heating,
+    /// nothing dissipated): the stress and stored energy of a state between updates. The
+    /// variational mode commits the internal variables of the update at its quadrature point
+    /// and the stress and energy at the end of the step from them. Models without internal
+    /// variables (the elastic ones) need not override it: their update is that response.
+    fn frozen_response(
+        &self,
+        deformation_gradient: &Matrix3<f64>,
+        state: &InternalState,
+        step: f64,
+    ) -> Result<Update, MaterialError> {
+        self.update(deformation_gradient, state, step)
+    }
+
     /// Dilatational wave speed in the undeformed state at temperature `T`.
     fn reference_wave_speed(&self, temperature: f64) -> f64;
 

@@ -466,3 +466,28 @@ fn a_rigid_turn_mid_path_changes_nothing_in_the_material_frame() {
         (v.cauchy - rotated).norm() / u.cauchy.norm()
     );
 }
+
+/// The frozen response (the variational mode's end-of-step state) holds the internal
+/// variables: inside the yield surface it is the update; beyond it, it is the elastic trial
+/// (a larger stress than the update's return, nothing dissipated, the state unchanged).
+#[test]
+fn the_frozen_response_holds_the_internal_variables() {
+    let m = model(aluminium());
+    let s = plastic_state(&m);
+    let h = 1e-6;
+    // Near the plastic deformation, the elastic strain is small.
+    let inside = Matrix3::new(1.0002, 0.0001, 0.0, 0.0, 0.9999, 0.0, 0.0, 0.0, 0.9999) * s.plastic_deformation;
+    let (update, frozen) = (m.update(&inside, &s, h).unwrap(), m.frozen_response(&inside, &s, h).unwrap());
+    assert_eq!(update.state.plastic_strain, s.plastic_strain, "the check needs an elastic step");
+    assert!((update.first_piola - frozen.first_piola).norm() <= 1e-12 * update.first_piola.norm());
+    assert!((update.stored_energy - frozen.stored_energy).abs() <= 1e-12 * update.stored_energy.abs());
+    let mut beyond = Matrix3::identity();
+    beyond[(0, 1)] = 0.05;
+    let beyond = beyond * s.plastic_deformation;
+    let (update, frozen) = (m.update(&beyond, &s, h).unwrap(), m.frozen_response(&beyond, &s, h).unwrap());
+    assert!(update.state.plastic_strain > s.plastic_strain, "the check needs a plastic step");
+    assert_eq!(frozen.state, s);
+    assert_eq!((frozen.dissipated_energy, frozen.dissipation_potential, frozen.heating_energy), (0.0, 0.0, 0.0));
+    assert!(frozen.stored_energy > update.stored_energy, "the trial stores more than the return");
+    assert!(frozen.cauchy.norm() > update.cauchy.norm());
+}
