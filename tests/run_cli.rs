@@ -152,8 +152,9 @@ fn run_writes_the_output_contract() {
     assert!(leftovers.is_empty());
 }
 
-/// An absurd variational step (the whole run in one, a bar hit at 500 m/s): Newton fails,
-/// the step is cut ten times, then the run stops with a clear message and a final frame.
+/// An absurd variational step (the whole run in one, a bar hit at 500 m/s) with the direct
+/// solver: Newton fails, the step is cut ten times, then the run stops with a clear message
+/// and a final frame. (Conjugate gradients, the default, get through this one by cutting.)
 #[test]
 fn variational_mode_stops_clearly_when_newton_cannot_converge() {
     let dir = scratch("variational-absurd");
@@ -161,7 +162,7 @@ fn variational_mode_stops_clearly_when_newton_cannot_converge() {
         .arg("run")
         .arg(case("elastic-vibration.toml"))
         .args(["--mode", "variational", "--quiet", "--set", "solver.time_step=\"fixed\"", "--set", "solver.dt=1.0"])
-        .args(["--set", "bodies.bar.velocity=[500.0,0.0,0.0]", "--out"])
+        .args(["--set", "bodies.bar.velocity=[500.0,0.0,0.0]", "--set", "solver.linear_solver=\"direct\"", "--out"])
         .arg(&dir)
         .output()
         .unwrap();

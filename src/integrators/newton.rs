@@ -182,9 +182,9 @@ impl Simulation {
         }
     }
 
-    /// The direct solver's assembled tangent values at an evaluation.
-    fn assembled_tangent(&self, setup: &NewtonSetup, e: &Evaluation) -> Vec<f64> {
-        self.tangent_pattern.as_ref().expect("built by newton_setup").assemble(
+    /// The tangent's values at an evaluation, assembled on `pattern`.
+    fn assembled_tangent(&self, pattern: &TangentPattern, setup: &NewtonSetup, e: &Evaluation) -> Vec<f64> {
+        pattern.assemble(
             &self.shape,
             &self.points.deformation_at_reconnection,
             &self.points.reference_volume,
@@ -207,10 +207,19 @@ impl Simulation {
         let mut delta: Vec<f64> = e.residual.iter().flat_map(|r| [-r.x, -r.y, -r.z]).collect();
         let solve = match self.settings.linear_solver {
             LinearSolver::Direct => {
-                let values = self.assembled_tangent(setup, e);
-                self.tangent_pattern.as_ref().expect("built by newton_setup").solve(&values, &mut delta)
+                let pattern = self.tangent_pattern.as_ref().expect("built by newton_setup");
+                pattern.solve(&self.assembled_tangent(pattern, setup, e), &mut delta)
             }
-            LinearSolver::Cg => self.matrix_free_tangent(setup, e).solve(&mut delta, forcing),
+            LinearSolver::Cg => {
+                let rhs = delta.clone();
+                self.matrix_free_tangent(setup, e).solve(&mut delta, forcing).or_else(|_| {
+                    // An indefinite tangent (softening, buckling) or no convergence: this
+                    // iteration by the factorisation (LU where Cholesky fails).
+                    delta = rhs;
+                    let pattern = TangentPattern::new(&self.shape, self.nodes.len())?;
+                    pattern.solve(&self.assembled_tangent(&pattern, setup, e), &mut delta)
+                })
+            }
         }
         .map_err(|cause| NewtonFailure { point: None, cause })?;
         Ok((delta.chunks(3).map(|c| Vector3::new(c[0], c[1], c[2])).collect(), solve))
@@ -234,7 +243,7 @@ impl Simulation {
         let assembled = self
             .tangent_pattern
             .as_ref()
-            .map(|pattern| to_vectors(pattern.multiply(&self.assembled_tangent(&setup, &e), &flat)));
+            .map(|pattern| to_vectors(pattern.multiply(&self.assembled_tangent(pattern, &setup, &e), &flat)));
         Ok((e.residual, operator, assembled))
     }
 
