@@ -32,6 +32,7 @@ impl Simulation {
         let explicit = self.settings.quadrature.is_explicit();
         let kick_mass = size.kick_mass.as_deref();
         let (mut h, mut cuts) = (size.h, 0);
+        self.linear_iterations = 0;
         loop {
             let attempt = if self.settings.time_step == TimeStepRule::Energy {
                 self.energy_conserving_step(h, kick_mass, clock)

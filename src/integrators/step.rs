@@ -28,7 +28,6 @@ impl Simulation {
     /// due.
     pub fn advance(&mut self) -> Result<StepReport, SolverError> {
         let mut clock = StageClock::start();
-        self.linear_iterations = 0;
         let mut size = self.step_size()?;
         let mut distorted = 0;
         if let Some(stiffness) = size.stiffness.as_ref().filter(|_| size.mass_scaled_nodes > 0) {
@@ -42,9 +41,7 @@ impl Simulation {
                 size = self.step_size()?;
             }
         }
-        for (peak, added) in self.peak_added_mass.iter_mut().zip(&size.added_mass) {
-            *peak = peak.max(*added);
-        }
+        self.record_added_mass(&size.added_mass);
         clock.book(Stage::Kinematics);
         let (kernel, energy) = self.integrate(&size, &mut clock)?;
         let committed = self.commit(kernel, energy.as_ref())?;

@@ -36,6 +36,13 @@ pub struct StepSize {
 }
 
 impl Simulation {
+    /// Keep each body's largest added mass (the summary's `peak_added_mass`).
+    pub(crate) fn record_added_mass(&mut self, added_mass: &[f64]) {
+        for (peak, added) in self.peak_added_mass.iter_mut().zip(added_mass) {
+            *peak = peak.max(*added);
+        }
+    }
+
     /// Stable step `cfl * min_p l_p / c_p` with `l_p = min(min_i h_{p,i}, t_p) det(F_p)^(1/3)`,
     /// `t_p` the cell's thickness (volume over largest face: a sliver's true length), and its
     /// limiting point.
