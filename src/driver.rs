@@ -1,6 +1,7 @@
 //! The run loop: step until the end time, write a history row every step and a frame every
 //! output interval, watch for interruption, and write the summary whatever happens.
 
+use crate::case::Mode;
 use crate::diagnostics::{Conservation, Diagnostics, StepReport};
 use crate::io::checkpoint::{self, Checkpoint, DriverState, RunIdentity, SimulationState};
 use crate::io::output::OutputWriter;
@@ -57,6 +58,9 @@ pub struct RunControl<'a> {
     pub resume: Option<DriverState>,
     /// `run.stop_when_settled`: end a ballistic run once its outcome is settled.
     pub stop_when_settled: bool,
+    /// `run.mode_after_exit` and `run.cfl_after_exit`: once the projectile has perforated,
+    /// the rest of the run (to its end time) in that mode.
+    pub mode_after_exit: Option<(Mode, f64)>,
 }
 
 /// Run `sim` to its end time, writing into `writer`.
@@ -132,6 +136,13 @@ pub fn run(
             outcome = Outcome::Interrupted;
             break;
         }
+        // Before the step, so that a resumed run switches where the uninterrupted one did.
+        if let (Some((mode, cfl)), Some(b)) = (control.mode_after_exit, ballistics.as_mut()) {
+            if b.perforated() && sim.settings.mode != mode {
+                sim.switch_mode(mode, cfl);
+                b.mode_switch_time.get_or_insert(sim.time);
+            }
+        }
         match sim.advance() {
             Ok(report) => {
                 let d = sim.diagnostics();
@@ -170,7 +181,8 @@ pub fn run(
                 });
                 // A ballistic run ends once its outcome is settled (unless the case asks for
                 // its whole end time; the monitor still watches).
-                if ballistics.as_mut().is_some_and(|b| b.observe(sim)) && control.stop_when_settled {
+                let settled = ballistics.as_mut().is_some_and(|b| b.observe(sim));
+                if settled && control.stop_when_settled && control.mode_after_exit.is_none() {
                     break;
                 }
             }

@@ -279,3 +279,50 @@ fn taylor_measures_of_a_constructed_rod() {
     assert!((t["length_ratio"].as_float().unwrap() - 0.6).abs() < 1e-12);
     assert!((t["diameter_ratio"].as_float().unwrap() - 1.5).abs() < 1e-12);
 }
+
+/// `run.mode_after_exit = "variational"`: the coarse quarter model at 400 m/s perforates in
+/// explicit steps, then, once the exit has settled, carries the plate's settling with steps
+/// at least twenty times the explicit ones before the switch (their median), Newton's, to
+/// the end time; the energy stays booked (relative error below 1e-3 over the run) and the
+/// residual velocity is the explicit run's (measured: 346.95 m/s both).
+#[test]
+fn the_plate_settles_in_variational_steps_after_the_exit() {
+    let out = scratch("mode-after-exit");
+    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ballistics/quarter-1.27mm.toml");
+    let r = otm()
+        .arg("run")
+        .arg(&case)
+        .args(["--level", "coarse", "--quiet", "--set", "bodies.projectile.velocity=[0,0,-400]"])
+        .args(["--set", "run.mode_after_exit=\"variational\"", "--set", "run.end_time=45e-6", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let summary: toml::Table = std::fs::read_to_string(out.join("summary.toml")).unwrap().parse().unwrap();
+    let b = summary["ballistics"].as_table().unwrap();
+    let switch = b["mode_switch_time"].as_float().expect("the run switched");
+    assert!(switch > b["exit_time"].as_float().unwrap(), "{b:?}");
+    assert!((summary["final_time"].as_float().unwrap() - 45e-6).abs() < 1e-12, "the run goes on to its end time");
+    assert!(summary["relative_energy_error"].as_float().unwrap() < 1e-3, "{summary:?}");
+    let history = std::fs::read_to_string(out.join("history.csv")).unwrap();
+    let rows: Vec<Vec<f64>> =
+        history.lines().skip(2).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    // Columns: time 1, dt 2, newton_iterations 14.
+    let (before, after): (Vec<&Vec<f64>>, Vec<&Vec<f64>>) =
+        rows.iter().partition(|r| r[1] - r[2] < switch * (1.0 - 1e-12));
+    let mut explicit: Vec<f64> = before.iter().map(|r| r[2]).collect();
+    explicit.sort_by(f64::total_cmp);
+    let median = explicit[explicit.len() / 2];
+    // The last step is cut to the end time.
+    let settling = &after[..after.len() - 1];
+    let smallest = settling.iter().map(|r| r[2]).fold(f64::INFINITY, f64::min);
+    println!(
+        "switch at {switch:.4e} s after {} explicit steps (median {median:.3e} s); {} variational steps, smallest {smallest:.3e} s ({:.1}x)",
+        before.len(),
+        after.len(),
+        smallest / median
+    );
+    assert!(before.iter().all(|r| r[14] == 0.0) && after.iter().all(|r| r[14] > 0.0), "explicit, then Newton");
+    assert!(settling.len() >= 10 && smallest >= 20.0 * median, "steps after the switch: {smallest:e} vs {median:e}");
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -131,6 +131,14 @@ fn bad_inputs() -> Vec<(String, &'static str)> {
         // only with --level, and then without a line).
         (BASE.replace("bodies.block.spacing = 0.5e-3", "bodies.block.spacingg = 0.5e-3"), "t.toml:23: key `levels.fine.bodies.block.spacingg`: with level `fine`, key `bodies[0].spacingg`: unknown field `spacingg`"),
         (BASE.replace("\"bodies.block.spacing\" = 2e-3", "\"bodies.block.spacing\" = -2e-3"), "t.toml:20: key `levels.coarse.bodies.block.spacing`: with level `coarse`, key `bodies[0].spacing`: must be positive"),
+        (
+            BASE.replace("output_interval = 1e-6", "output_interval = 1e-6\nmode_after_exit = \"explicit\""),
+            "key `run.mode_after_exit`: only \"variational\" after an explicit run is supported",
+        ),
+        (
+            BASE.replace("output_interval = 1e-6", "output_interval = 1e-6\nmode_after_exit = \"variational\"\ncfl_after_exit = 0.0"),
+            "key `run.cfl_after_exit`: must be positive",
+        ),
         // A name that would break the rows of bodies.csv (#22, CSV quoting).
         (
             BASE.replace("name = \"block\"", "name = \"le,ft\\nX\""),

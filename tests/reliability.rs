@@ -613,3 +613,33 @@ fn an_unsupported_point_is_eroded_only_in_fracturing_material() {
     assert_eq!(error.point, Some(p), "{error}");
     assert!(error.to_string().contains("max-ent Newton did not converge"), "{error}");
 }
+
+/// The coarse quarter plate at 400 m/s switching to variational steps after the exit (at
+/// 33.0 us), checkpointed at 38 us, after the switch: killed there and resumed, it is
+/// bit-identical to the uninterrupted run (the resumed run switches before its first step).
+fn switching_run(out: &Path) -> Command {
+    let mut c = otm();
+    c.arg("run")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ballistics/quarter-1.27mm.toml"))
+        .args(["--level", "coarse", "--quiet", "--set", "bodies.projectile.velocity=[0,0,-400]"])
+        .args(["--set", "run.mode_after_exit=\"variational\"", "--set", "run.end_time=42e-6"])
+        .args(["--set", "output.checkpoint_interval=38e-6", "--out"])
+        .arg(out);
+    c
+}
+
+#[test]
+fn a_run_resumed_after_its_switch_to_variational_steps_is_bit_identical() {
+    let reference = scratch("reference-switch");
+    assert!(switching_run(&reference).status().unwrap().success());
+    let killed = scratch("killed-switch");
+    let mut child = switching_run(&killed).spawn().unwrap();
+    wait_for(&killed.join("checkpoint/state.bin"), &mut child);
+    signal(&child, "-KILL");
+    child.wait().unwrap();
+    let r = resume(&killed);
+    assert!(r.status.success(), "resume failed: {}", String::from_utf8_lossy(&r.stderr));
+    assert_same_run(&reference, &killed);
+    let b = |out: &Path| summary(out)["ballistics"]["mode_switch_time"].clone();
+    assert_eq!(b(&reference), b(&killed));
+}

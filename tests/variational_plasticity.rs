@@ -8,8 +8,7 @@ use otm_var::simulation::Simulation;
 use std::path::Path;
 
 /// The J2 (6061-T6, rate- and temperature-dependent) rod striking the anvil at 200 m/s, in
-/// variational mode at a fixed step of four explicit steps, with the direct solver (so that
-/// both the assembled tangent and the operator are available).
+/// variational mode at a fixed step of four explicit steps.
 fn j2_rod(extra: &[&str]) -> Simulation {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/verification/j2-taylor-bar.toml");
     let explicit_step = Simulation::new(&LoadedCase::load(&path, None, &[]).unwrap()).unwrap().stable_step().0;
@@ -42,7 +41,8 @@ fn flowing_points(sim: &Simulation, y: &[Vector3<f64>], h: f64) -> usize {
 /// displacement keeps the flowing points flowing (the residual is smooth there).
 #[test]
 fn the_tangent_is_the_derivative_of_the_residual_where_j2_points_flow() {
-    let mut sim = j2_rod(&[]);
+    // The direct solver: both the assembled tangent and the operator are available.
+    let mut sim = j2_rod(&["solver.linear_solver=\"direct\""]);
     sim.advance().unwrap();
     let h = sim.last.dt;
     let y = sim.predictor(h);

@@ -351,6 +351,8 @@ pub struct BallisticMonitor {
     pub peak_temperature: f64,
     pub peak_temperature_position: Vector3<f64>,
     pub peak_temperature_time: f64,
+    /// When the run switched to `run.mode_after_exit`, if it did.
+    pub mode_switch_time: Option<f64>,
     /// The plate's reference links, for its fragments (found at the first look that needs
     /// them; not checkpointed).
     #[serde(skip)]
@@ -368,6 +370,7 @@ impl BallisticMonitor {
             peak_temperature: f64::NEG_INFINITY,
             peak_temperature_position: Vector3::zeros(),
             peak_temperature_time: sim.time,
+            mode_switch_time: None,
             links: std::sync::OnceLock::new(),
         };
         m.observe(sim);
@@ -419,6 +422,11 @@ impl BallisticMonitor {
             Verdict::Stopped(_) | Verdict::Perforated(_) => {}
         }
         self.settled()
+    }
+
+    /// The projectile has perforated and its velocity is steady.
+    pub fn perforated(&self) -> bool {
+        matches!(self.verdict, Verdict::Perforated(_))
     }
 
     pub fn settled(&self) -> bool {
@@ -500,6 +508,9 @@ impl BallisticMonitor {
         t.insert("peak_temperature_time".into(), self.peak_temperature_time.into());
         t.insert("projectile_axial_velocity".into(), v.into());
         t.insert("symmetry_factor".into(), g.symmetry_factor.into());
+        if let Some(time) = self.mode_switch_time {
+            t.insert("mode_switch_time".into(), time.into());
+        }
         t
     }
 }

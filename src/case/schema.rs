@@ -39,6 +39,20 @@ pub struct RunSection {
     /// over the whole time, the plate's settling).
     #[serde(default = "default_true")]
     pub stop_when_settled: bool,
+    /// A ballistic run whose projectile has perforated (the exit settled) carries the rest of
+    /// the run in this mode at `cfl_after_exit` and goes on to `end_time` (the plate's
+    /// settling); only `"variational"` after an explicit run.
+    #[serde(default)]
+    pub mode_after_exit: Option<Mode>,
+    /// The step after the switch, in units of the material points' stable step (8: 27 times
+    /// the explicit default of 0.3, so that the steps stay above twenty explicit ones where the
+    /// stable step shrinks).
+    #[serde(default = "default_cfl_after_exit")]
+    pub cfl_after_exit: f64,
+}
+
+fn default_cfl_after_exit() -> f64 {
+    8.0
 }
 
 fn default_true() -> bool {

@@ -48,6 +48,21 @@ impl Case {
         if self.run.name.is_empty() || self.run.name.contains(['/', '\\']) {
             return Err((key(&["run", "name"]), "must be a non-empty name without path separators".into()));
         }
+        if let Some(after) = self.run.mode_after_exit {
+            if after != Mode::Variational || self.run.mode != Mode::Explicit {
+                return Err((
+                    key(&["run", "mode_after_exit"]),
+                    "only \"variational\" after an explicit run is supported".into(),
+                ));
+            }
+            positive(key(&["run", "cfl_after_exit"]), self.run.cfl_after_exit)?;
+            if let Some(i) = self.boundary.iter().position(|bc| bc.wall) {
+                return Err((
+                    at("boundary", i, "wall"),
+                    "rigid walls are explicit-only: run.mode_after_exit = \"variational\" cannot carry them".into(),
+                ));
+            }
+        }
         let s = &self.solver;
         positive(key(&["solver", "cfl"]), s.cfl)?;
         if !(0.0..=1.0).contains(&s.flip_fraction) {

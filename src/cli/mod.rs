@@ -241,6 +241,7 @@ fn session(
             interrupt: &interrupt,
             resume: resume_state,
             stop_when_settled: loaded.case.run.stop_when_settled,
+            mode_after_exit: loaded.case.run.mode_after_exit.map(|m| (m, loaded.case.run.cfl_after_exit)),
         };
         let result = driver::run(&mut sim, &mut writer, control, &mut progress)?;
         if let Some(bar) = &bar {

@@ -6,7 +6,7 @@ use super::energy_step::{self, EnergyStep, ENERGY_STEP_CEILING, ENERGY_STEP_FLOO
 use super::newton::NewtonFailure;
 use super::step_size::{StepSize, MIN_STEP_FRACTION};
 use super::trial::StepKernel;
-use crate::case::TimeStepRule;
+use crate::case::{Mode, TimeStepRule};
 use crate::diagnostics::StageClock;
 use crate::simulation::{Simulation, SolverError};
 
@@ -21,6 +21,16 @@ pub enum StepFailure {
 }
 
 impl Simulation {
+    /// Carry the rest of the run in `mode` with steps of `cfl` stable steps
+    /// (`run.mode_after_exit`): the quadrature of the action changes; positions, velocities
+    /// and the material points' state carry over (both modes step from `x_k` and `v_k`).
+    pub fn switch_mode(&mut self, mode: Mode, cfl: f64) {
+        self.settings.mode = mode;
+        self.settings.quadrature = super::step::quadrature_of(mode);
+        self.settings.cfl = cfl;
+        self.tangent_pattern = None;
+    }
+
     /// The kernel of this step from the chosen step `size`: energy-conserving when the case
     /// asks for it, and for variational steps halved while Newton fails (at most
     /// `MAX_STEP_CUTS` times). Returns the kernel and, for energy-conserving steps, the root.

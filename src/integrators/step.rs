@@ -20,6 +20,14 @@ fn setup_error(loaded: &LoadedCase, key: String, reason: String) -> CaseError {
     CaseError { file: loaded.path.display().to_string(), key, line: None, reason }
 }
 
+/// The quadrature of the discrete action in each mode (METHOD.md section 4).
+pub(crate) fn quadrature_of(mode: Mode) -> Quadrature {
+    match mode {
+        Mode::Explicit => Quadrature::Trapezoidal,
+        Mode::Variational => Quadrature::AlphaPoint(0.5),
+    }
+}
+
 impl Simulation {
     /// One time step, the recipe of METHOD.md section 4: step size -> kernel (solve the
     /// discrete Euler-Lagrange equation for `x_{k+1}`, step mapping and trial constitutive
@@ -90,10 +98,7 @@ impl Simulation {
         let s = &case.solver;
         let settings = Settings {
             mode: case.run.mode,
-            quadrature: match case.run.mode {
-                Mode::Explicit => Quadrature::Trapezoidal,
-                Mode::Variational => Quadrature::AlphaPoint(0.5),
-            },
+            quadrature: quadrature_of(case.run.mode),
             time_step: s.time_step,
             cfl: s.cfl,
             fixed_dt: s.dt,
