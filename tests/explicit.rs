@@ -272,3 +272,27 @@ symmetry = true
     let kinetic = sim.diagnostics().kinetic_energy;
     assert!(kinetic < 1e-18, "a resting sphere gained kinetic energy {kinetic:e} J in 60 steps");
 }
+
+/// The supports' force on a body (`Simulation::boundary_reactions`, the reaction columns of
+/// bodies.csv): the steel bar hitting its fixed end at 10 m/s in uniaxial strain is held by
+/// `sigma A = rho c_L v A` (1031 N) while the wave runs, c_L = sqrt((lambda + 2 mu)/rho):
+/// the mean over 1-4 us within 3% of it, and no reaction across the symmetry planes.
+#[test]
+fn the_support_holds_the_bar_with_the_force_of_its_wave() {
+    let mut sim = Simulation::new(&case("elastic-bar-wave.toml", &[])).unwrap();
+    let (rho, e, nu, v, area): (f64, f64, f64, f64, f64) = (7800.0, 200e9, 0.3, 10.0, 1.5e-3 * 1.5e-3);
+    let modulus = e * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu));
+    let expected = (rho * modulus).sqrt() * v * area;
+    let (mut sum, mut count) = (Vector3::zeros(), 0);
+    while sim.time < 4e-6 {
+        sim.advance().unwrap();
+        if sim.time > 1e-6 {
+            sum += sim.boundary_reactions()[0];
+            count += 1;
+        }
+    }
+    let mean = sum / count as f64;
+    println!("mean reaction {mean:?} N over {count} steps, rho c_L v A = {expected:.1} N");
+    assert!((mean.x - expected).abs() <= 0.03 * expected, "reaction {} N vs {expected} N", mean.x);
+    assert!(mean.y.abs() <= 1e-9 * expected && mean.z.abs() <= 1e-9 * expected, "{mean:?}");
+}

@@ -102,7 +102,8 @@ fn run_writes_the_output_contract() {
         assert_eq!(r.split(',').next().unwrap(), i.to_string());
     }
     let bodies = std::fs::read_to_string(out.join("bodies.csv")).unwrap();
-    assert!(bodies.starts_with("time,body,mass,com_x,com_y,com_z,velocity_x,velocity_y,velocity_z,failed_points\n"));
+    // The contract's columns first (ours, the supports' reaction, after them).
+    assert!(bodies.starts_with("time,body,mass,com_x,com_y,com_z,velocity_x,velocity_y,velocity_z,failed_points,"));
     // Frames at 0, 1, 2, 3, 4 us: five rows for the one body, five pairs of .vtu.
     assert_eq!(bodies.lines().count(), 6);
     let pvd = std::fs::read_to_string(out.join("run.pvd")).unwrap();

@@ -13,7 +13,8 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 pub const HISTORY_HEADER: &str = "step,time,dt,kinetic_energy,internal_energy,dissipated_energy,external_work,total_energy,momentum_x,momentum_y,momentum_z,angular_momentum_x,angular_momentum_y,angular_momentum_z,newton_iterations,energy_defect,limiting_point,lme_iterations,projection_iterations,failures,contact_fallbacks,mass_scaled_nodes,discrete_energy,plastic_work,erosion_energy,heating_energy,contact_energy,transfer_energy,mass_scaling_energy,wall_work,linear_iterations";
-pub const BODIES_HEADER: &str = "time,body,mass,com_x,com_y,com_z,velocity_x,velocity_y,velocity_z,failed_points";
+pub const BODIES_HEADER: &str =
+    "time,body,mass,com_x,com_y,com_z,velocity_x,velocity_y,velocity_z,failed_points,reaction_x,reaction_y,reaction_z";
 
 /// The entries of an output directory a run writes into, files or directories.
 pub const ENTRIES: [&str; 6] =
@@ -158,13 +159,14 @@ impl OutputWriter {
     /// `offending`.
     pub fn frame(&mut self, sim: &Simulation, offending: Option<usize>) -> Result<()> {
         let index = self.frames.len() / 2;
-        for b in 0..sim.bodies.len() {
+        let reactions = sim.boundary_reactions();
+        for (b, r) in reactions.iter().enumerate() {
             self.bodies_rows += 1;
             let (mass, com, v, failed) = sim.body_summary(b);
             let _ = writeln!(
                 self.bodies,
-                "{:.17e},{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{}",
-                sim.time, sim.bodies[b].name, mass, com.x, com.y, com.z, v.x, v.y, v.z, failed
+                "{:.17e},{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{},{:.17e},{:.17e},{:.17e}",
+                sim.time, sim.bodies[b].name, mass, com.x, com.y, com.z, v.x, v.y, v.z, failed, r.x, r.y, r.z
             );
         }
         let p = &sim.points;
