@@ -241,3 +241,33 @@ fn conjugate_gradients_agree_with_the_direct_solver() {
     assert!(difference <= 1e-6 * largest, "cg differs from the direct solver by {difference:e} m");
     assert!(vibration_with_solver("cg", 1) == (cg, cg_velocity), "cg results differ between 1 and 2 threads");
 }
+
+/// The bar at rest driven at one end at 10 m/s (a prescribed velocity) in variational mode at
+/// cfl 2: the work of the reaction that holds the drive is booked, so the change of the
+/// kinetic plus stored energy (the driven nodes start with their velocity) is the drive's
+/// work to 1e-3 of it (measured 2.5e-5; before the reaction's work was booked the relative
+/// energy error was 0.996).
+#[test]
+fn the_work_of_a_prescribed_velocity_is_booked() {
+    let source = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/verification/elastic-bar-wave.toml");
+    let text = std::fs::read_to_string(&source).unwrap();
+    let driven = text
+        .replace("velocity = [-10.0, 0.0, 0.0]", "velocity = [0.0, 0.0, 0.0]")
+        .replace("fix = [\"x\"]", "fix = [\"x\"]\nvelocity = [10.0, 0.0, 0.0]");
+    assert_ne!(driven, text);
+    let path = std::env::temp_dir().join(format!("otm-driven-bar-{}.toml", std::process::id()));
+    std::fs::write(&path, driven).unwrap();
+    let overrides: Vec<Override> =
+        ["run.mode=\"variational\"", "solver.cfl=2"].iter().map(|o| Override::parse(o).unwrap()).collect();
+    let mut sim = Simulation::new(&LoadedCase::load(&path, None, &overrides).unwrap()).unwrap();
+    std::fs::remove_file(&path).unwrap();
+    let initial = sim.diagnostics().total_energy();
+    while sim.time < 5e-6 {
+        sim.advance().unwrap();
+    }
+    let d = sim.diagnostics();
+    let (work, held) = (d.external_work, d.kinetic_energy + d.internal_energy + d.dissipated_energy - initial);
+    println!("drive's work {work:.6e} J, kinetic + stored + dissipated {held:.6e} J");
+    assert!(work > 0.04, "the drive does work: {work}");
+    assert!((work - held).abs() <= 1e-3 * work, "work {work} J vs energy {held} J");
+}

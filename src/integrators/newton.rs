@@ -247,6 +247,32 @@ impl Simulation {
         Ok((e.residual, operator, assembled))
     }
 
+    /// Work of the reactions that hold prescribed velocities over a converged step: on each
+    /// held component, the impulse of the first half `m (y - x_k)/h - p_k - h (1 - alpha) f`
+    /// (the held row of the residual) and of the second `m v_{k+1} - m (y - x_k)/h - h alpha
+    /// f` (the constrained velocity's), times the step's velocity `(y - x_k)/h`.
+    fn reaction_work(
+        &self,
+        setup: &NewtonSetup,
+        y: &[Vector3<f64>],
+        force: &[Vector3<f64>],
+        velocity: &[Vector3<f64>],
+    ) -> f64 {
+        let NewtonSetup { h, alpha, ref fixed, ref momentum, .. } = *setup;
+        let (x, m) = (&self.nodes.position, &self.nodes.mass);
+        deterministic_sum(self.nodes.len(), |a| {
+            (0..3)
+                .filter(|&i| fixed[3 * a + i])
+                .map(|i| {
+                    let step_velocity = (y[a][i] - x[a][i]) / h;
+                    let first = m[a] * step_velocity - momentum[a][i] - h * (1.0 - alpha) * force[a][i];
+                    let second = m[a] * (velocity[a][i] - step_velocity) - h * alpha * force[a][i];
+                    (first + second) * step_velocity
+                })
+                .sum::<f64>()
+        })
+    }
+
     /// One Newton iteration from the predictor, for benchmarks: evaluation with tangents, then
     /// assembly, numeric factorisation and solve (direct) or conjugate gradients to 1e-10 on
     /// the operator. Returns the tangent's stored entries (0 unassembled) and what the
@@ -338,6 +364,11 @@ impl Simulation {
             .map(|a| if m[a] > 0.0 { (y[a] - x[a]) / h + current.force[a] * (h * alpha / m[a]) } else { v[a] })
             .collect();
         self.constraints.apply(&mut velocity);
+        let reaction_work = if self.constraints.has_prescribed_velocity() {
+            self.reaction_work(&setup, &y, &current.force, &velocity)
+        } else {
+            0.0
+        };
         // The committed internal variables are those of the updates at x_alpha, the functional
         // that was minimised (what they dissipated is what the step booked); the stress and
         // stored energy are their response at the end of the step, F(x_{k+1}), with them held.
@@ -374,6 +405,7 @@ impl Simulation {
         // E_k = |y - x_k|^2_M / (2 h^2) + U(x_alpha), the external work counted to x_alpha.
         let kinetic = deterministic_sum(n, |a| 0.5 * m[a] * (y[a] - x[a]).norm_squared() / (h * h));
         let discrete_energy = kinetic + self.potential_offset() + current.material_energy - alpha * external_work;
+        let external_work = external_work + reaction_work;
         let newton_iterations = history.len() - 1;
         self.newton_residuals = history;
         clock.book(Stage::Constitutive);
