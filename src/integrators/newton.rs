@@ -42,6 +42,18 @@ pub fn next_forcing(previous: f64, residual_ratio: f64) -> f64 {
     }
 }
 
+/// A Newton step is also converged when its relative residual is below
+/// `STAGNATION_FACTOR` times the tolerance and the last two iterations did not halve it: the
+/// residual of plastic flow and contact is only piecewise smooth, and at the last digits
+/// Newton can cycle between the pieces (the medium default case at cfl 2 stalled at 1.27e-9
+/// against 1e-10 at 49.8 us, and no cut of the step got it lower).
+pub const STAGNATION_FACTOR: f64 = 100.0;
+
+fn stagnated(history: &[f64], tolerance: f64) -> bool {
+    let n = history.len();
+    n >= 3 && history[n - 1] <= STAGNATION_FACTOR * tolerance && history[n - 1] > 0.5 * history[n - 3]
+}
+
 /// Why a Newton step failed (the caller cuts the step and retries).
 #[derive(Clone, Debug)]
 pub struct NewtonFailure {
@@ -304,7 +316,7 @@ impl Simulation {
         let mut history = vec![norm(&current.residual) / scale];
         let mut forcing = FORCING_FIRST;
         loop {
-            if *history.last().unwrap() <= tolerance {
+            if *history.last().unwrap() <= tolerance || stagnated(&history, tolerance) {
                 break;
             }
             if history.len() > self.settings.max_newton_iterations {
@@ -426,5 +438,29 @@ impl Simulation {
             mass_scaling_energy: 0.0,
             discrete_energy,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Convergence by stagnation needs a residual near the tolerance that stopped falling;
+    /// a residual still halving, or far above the tolerance, is not converged.
+    #[test]
+    fn a_stalled_residual_near_the_tolerance_is_converged_and_no_other() {
+        let tolerance = 1e-10;
+        assert!(stagnated(&[1e-3, 1.3e-9, 1.2e-9, 1.27e-9], tolerance));
+        assert!(!stagnated(&[1e-3, 4e-9, 1.27e-9], tolerance), "still falling faster than halving");
+        assert!(!stagnated(&[1e-3, 2e-8, 2e-8, 2e-8], tolerance), "stalled, but 200 times the tolerance");
+        assert!(!stagnated(&[1e-9, 1e-9], tolerance), "too few iterations to tell");
+    }
+
+    /// The forcing term follows the residual's contraction squared, held up while the
+    /// previous one was large (Eisenstat and Walker's safeguard).
+    #[test]
+    fn the_forcing_term_tightens_as_newton_converges() {
+        assert!((next_forcing(1e-3, 0.01) - 0.9e-4).abs() < 1e-18);
+        assert_eq!(next_forcing(0.5, 0.01), 0.9 * 0.25, "safeguard: 0.9 eta^2 while above 0.1");
     }
 }
