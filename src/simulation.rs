@@ -232,14 +232,7 @@ impl Simulation {
     /// step (exact for held velocities that do not change: no nodal acceleration). Symmetry
     /// planes are left out: their reaction is the mirror half's, internal to the whole body.
     pub fn boundary_reactions(&self) -> Vec<Vector3<f64>> {
-        let mut held = vec![[false; 3]; self.nodes.len()];
-        for (&a, c) in self.constraints.node.iter().zip(&self.constraints.constraint) {
-            if let crate::physics::boundary::Constraint::Fixed(mask, _) = c {
-                for i in 0..3 {
-                    held[a as usize][i] |= mask[i];
-                }
-            }
-        }
+        let held = self.constraints.fixed_components(self.nodes.len());
         let mut reactions = vec![Vector3::zeros(); self.bodies.len()];
         for (a, mask) in held.iter().enumerate() {
             let body = self.nodes.body[a] as usize;

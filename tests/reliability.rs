@@ -72,19 +72,31 @@ fn assert_same_run(reference: &Path, resumed: &Path) {
     assert_eq!(sb["status"].as_str(), Some("completed"));
 }
 
+/// The run `run` writes into the scratch directory `name`, SIGKILLed as soon as its first
+/// checkpoint is on disk.
+fn killed_at_its_first_checkpoint(run: fn(&Path) -> Command, name: &str) -> PathBuf {
+    let killed = scratch(name);
+    let mut child = run(&killed).spawn().unwrap();
+    wait_for(&killed.join("checkpoint/state.bin"), &mut child);
+    signal(&child, "-KILL");
+    child.wait().unwrap();
+    killed
+}
+
+/// Resume `out` and require that it completes, then that it is the `reference` run.
+fn resume_to_the_same_run(reference: &Path, out: &Path) {
+    let r = resume(out);
+    assert!(r.status.success(), "resume failed: {}", String::from_utf8_lossy(&r.stderr));
+    assert_same_run(reference, out);
+}
+
 #[test]
 fn sigkill_then_resume_is_bit_identical_to_the_uninterrupted_run() {
     let reference = scratch("reference");
     assert!(griffith_run(&reference).status().unwrap().success());
-    let killed = scratch("killed");
-    let mut child = griffith_run(&killed).spawn().unwrap();
-    wait_for(&killed.join("checkpoint/state.bin"), &mut child);
-    signal(&child, "-KILL");
-    child.wait().unwrap();
+    let killed = killed_at_its_first_checkpoint(griffith_run, "killed");
     assert!(!summary_exists(&killed) || summary(&killed)["status"].as_str() != Some("completed"));
-    let r = resume(&killed);
-    assert!(r.status.success(), "resume failed: {}", String::from_utf8_lossy(&r.stderr));
-    assert_same_run(&reference, &killed);
+    resume_to_the_same_run(&reference, &killed);
 }
 
 fn summary_exists(out: &Path) -> bool {
@@ -632,14 +644,8 @@ fn switching_run(out: &Path) -> Command {
 fn a_run_resumed_after_its_switch_to_variational_steps_is_bit_identical() {
     let reference = scratch("reference-switch");
     assert!(switching_run(&reference).status().unwrap().success());
-    let killed = scratch("killed-switch");
-    let mut child = switching_run(&killed).spawn().unwrap();
-    wait_for(&killed.join("checkpoint/state.bin"), &mut child);
-    signal(&child, "-KILL");
-    child.wait().unwrap();
-    let r = resume(&killed);
-    assert!(r.status.success(), "resume failed: {}", String::from_utf8_lossy(&r.stderr));
-    assert_same_run(&reference, &killed);
+    let killed = killed_at_its_first_checkpoint(switching_run, "killed-switch");
+    resume_to_the_same_run(&reference, &killed);
     let b = |out: &Path| summary(out)["ballistics"]["mode_switch_time"].clone();
     assert_eq!(b(&reference), b(&killed));
 }

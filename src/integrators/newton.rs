@@ -21,10 +21,8 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use variational::{Tangent, Update};
 
-/// The first Newton iteration's forcing term: the relative residual `|T d + R| / |R|` to
-/// which conjugate gradients solve (an inexact Newton method).
-pub const FORCING_FIRST: f64 = 0.1;
-/// The largest forcing term.
+/// The largest forcing term, and the first Newton iteration's: the relative residual
+/// `|T d + R| / |R|` to which conjugate gradients solve (an inexact Newton method).
 pub const FORCING_MAX: f64 = 0.1;
 
 /// Eisenstat and Walker's second forcing term (SIAM J. Sci. Comput. 17, 16-32, 1996),
@@ -90,15 +88,10 @@ impl Simulation {
     /// The dofs held by the boundary conditions (axis-aligned symmetry planes hold one
     /// component; others are not supported by the Newton mode).
     fn held_dofs(&self) -> Result<Vec<bool>, NewtonFailure> {
-        let mut fixed = vec![false; 3 * self.nodes.len()];
+        let mut fixed: Vec<bool> = self.constraints.fixed_components(self.nodes.len()).concat();
         for (&a, c) in self.constraints.node.iter().zip(&self.constraints.constraint) {
-            match c {
-                Constraint::Fixed(mask, _) => {
-                    for i in 0..3 {
-                        fixed[3 * a as usize + i] |= mask[i];
-                    }
-                }
-                Constraint::Symmetry(n) => match (0..3).find(|&i| (n[i].abs() - 1.0).abs() < 1e-12) {
+            if let Constraint::Symmetry(n) = c {
+                match (0..3).find(|&i| (n[i].abs() - 1.0).abs() < 1e-12) {
                     Some(i) => fixed[3 * a as usize + i] = true,
                     None => {
                         return Err(NewtonFailure {
@@ -106,7 +99,7 @@ impl Simulation {
                             cause: "variational mode supports symmetry planes normal to x, y or z only".into(),
                         })
                     }
-                },
+                }
             }
         }
         Ok(fixed)
@@ -314,7 +307,7 @@ impl Simulation {
         let norm = |r: &[Vector3<f64>]| deterministic_sum(n, |a| r[a].norm_squared()).sqrt();
         let tolerance = self.settings.newton_tolerance;
         let mut history = vec![norm(&current.residual) / scale];
-        let mut forcing = FORCING_FIRST;
+        let mut forcing = FORCING_MAX;
         loop {
             if *history.last().unwrap() <= tolerance || stagnated(&history, tolerance) {
                 break;

@@ -111,6 +111,20 @@ impl Constraints {
         self.project(v, false);
     }
 
+    /// Per node, the components its fixed and prescribed-velocity conditions hold (symmetry
+    /// planes not included).
+    pub fn fixed_components(&self, n_nodes: usize) -> Vec<[bool; 3]> {
+        let mut held = vec![[false; 3]; n_nodes];
+        for (&a, c) in self.node.iter().zip(&self.constraint) {
+            if let Constraint::Fixed(mask, _) = c {
+                for i in 0..3 {
+                    held[a as usize][i] |= mask[i];
+                }
+            }
+        }
+        held
+    }
+
     /// Whether any condition prescribes a non-zero velocity.
     pub fn has_prescribed_velocity(&self) -> bool {
         self.constraint.iter().any(|c| matches!(c, Constraint::Fixed(m, v) if (0..3).any(|i| m[i] && v[i] != 0.0)))
