@@ -32,7 +32,14 @@ TEMPLATE = """\
 # Impact speed: --set bodies.projectile.velocity=[0,0,-V]; resolution: --level coarse|medium|fine|paper.
 [run]
 name = "{model}-{h}mm"
-end_time = 150e-6           # an upper bound: the run ends once the outcome is settled
+# The run ends once the outcome is settled: the sphere turned back, or left with a steady
+# velocity and the hole stopped changing (below). end_time is only the cap (#19: 1 ms); a run
+# still undecided there decides nothing (the fits and the bisection leave it out).
+end_time = 1e-3
+# The perforation area as the experiment's gauge pins measured it, on the recovered plate
+# (METHOD 1): after the exit the run goes on until the gauge-pin area changes by less than 1%
+# over 10 us, at most this long (#19; numerical, ours).
+hole_settle_limit = 60e-6
 output_interval = 5e-6
 
 [solver]

@@ -2,7 +2,7 @@
 # Regenerate docs/VALIDATION.md: run the campaign commands (coarse quarter models unless told
 # otherwise), then write the tables and copy the figures. Runs already finished in out/validation
 # are not redone (every campaign command resumes), so this can be interrupted and restarted.
-#   sh scripts/validation.sh            # everything (about 75 minutes on two cores)
+#   sh scripts/validation.sh            # everything (about two hours on two cores)
 #   LEVEL=medium sh scripts/validation.sh
 # The campaign runs a copy of the binary, so that rebuilding during the campaign cannot mix
 # two versions of the solver in one table.
@@ -20,13 +20,16 @@ BIN=$OUT/otm-var
 mkdir -p "$OUT/sweep" "$OUT/ballistic-limit" "$OUT/convergence" "$OUT/sensitivity"
 # Every run with --keep-going: a material point left outside the hull of its nodes (or with a
 # failed update) in the fragmenting plate is eroded, counted in kept_going_failures.
-# Residual velocity and perforation area over the campaign's speeds, four thicknesses.
-$BIN sweep cases/ballistics/quarter-1.27mm.toml --level "$LEVEL" --speeds 100:400:50 \
-  --thicknesses 0.8,1.0,1.27,1.6 --jobs 2 --keep-going --out "$OUT/sweep" --quiet
-$BIN fit recht-ipson "$OUT/sweep/sweep.csv" > "$OUT/sweep/fit.txt"
-# Ballistic limit per thickness (bisection to 20 m/s: six runs each; --tolerance 5 takes eight).
+# Ballistic limit per thickness (bisection to 5 m/s: eight runs each). Every run goes on until
+# its outcome is settled (the cases' end time is a 1 ms cap); an unsettled run stops its bisection.
 $BIN ballistic-limit cases/ballistics/quarter-1.27mm.toml --level "$LEVEL" --thickness 0.8,1.0,1.27,1.6 \
-  --range 100:400 --tolerance 20 --jobs 2 --keep-going --out "$OUT/ballistic-limit" --quiet > "$OUT/ballistic-limit/limit.txt"
+  --range 100:400 --tolerance 5 --jobs 2 --keep-going --out "$OUT/ballistic-limit" --quiet > "$OUT/ballistic-limit/limit.txt"
+# Residual velocity and perforation area over the campaign's speeds, four thicknesses, and four
+# speeds within 30 m/s above each limit (where the Recht-Ipson curve is steepest).
+$BIN sweep cases/ballistics/quarter-1.27mm.toml --level "$LEVEL" --speeds 100:400:50 \
+  --thicknesses 0.8,1.0,1.27,1.6 --above-limits "$OUT/ballistic-limit/ballistic-limit.csv" \
+  --jobs 2 --keep-going --out "$OUT/sweep" --quiet
+$BIN fit recht-ipson "$OUT/sweep/sweep.csv" > "$OUT/sweep/fit.txt"
 # Convergence of the residual velocity at 300 m/s on the 1.27 mm plate.
 $BIN convergence cases/ballistics/quarter-1.27mm.toml --levels coarse,medium,fine \
   --set "bodies.projectile.velocity=[0,0,-300]" --keep-going --out "$OUT/convergence" --quiet > "$OUT/convergence/fit.txt"
@@ -44,14 +47,8 @@ for s in "Gc-x0.5:fracture.critical_energy_release_rate={\"al6061-t6\"=5.45e3}" 
   $BIN sweep cases/ballistics/quarter-1.27mm.toml --level "$LEVEL" --speeds 400 --jobs 2 --keep-going \
     --set "$set_" --out "$OUT/sensitivity/$name" --quiet > /dev/null
 done
-# Pictures of one run per thickness at 300 m/s, measured on the plate at rest (the run goes on
-# after the exit until the hole has stopped changing, at most 60 us).
-for H in 0.8 1.0 1.27 1.6; do
-  dir=$OUT/pictures/quarter-${H}mm
-  [ -f "$dir/summary.toml" ] || $BIN run cases/ballistics/quarter-${H}mm.toml --level "$LEVEL" \
-    --set "bodies.projectile.velocity=[0,0,-300]" --set run.hole_settle_limit=60e-6 --keep-going --out "$dir" --quiet
-  $BIN plot "$dir" > /dev/null
-done
+# Pictures of one run per thickness at 300 m/s: the sweep's own runs (measured on the plate at
+# rest; `otm-var sweep` plots every run).
 # The Taylor anvil.
 [ -f "$OUT/taylor/summary.toml" ] || $BIN run cases/taylor-anvil/ofhc-copper-190.toml --level "$LEVEL" --out "$OUT/taylor" --quiet
 $BIN plot "$OUT/taylor" > /dev/null

@@ -81,19 +81,21 @@ sweep = out / "sweep" / "sweep.csv"
 if sweep.exists():
     lines.append("## Residual velocity and perforation area\n")
     lines.append("`otm-var sweep cases/ballistics/quarter-1.27mm.toml --level LEVEL --speeds 100:400:50 "
-                 "--thicknesses 0.8,1.0,1.27,1.6 --jobs 2`\n")
+                 "--thicknesses 0.8,1.0,1.27,1.6 --above-limits ballistic-limit.csv --jobs 2` (the grid and four speeds "
+                 "7.5-30 m/s above each bisected limit)\n")
     lines.append("| H (mm) | v_i (m/s) | v_r (m/s) | outcome | gauge pin (mm^2) | open area (mm^2) | plug (mg) | peak T (K) | "
                  "points | eroded by --keep-going | eroded unsupported | energy error | wall (s) | status |")
     lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in csv.DictReader(sweep.open()):
-        lines.append(f"| {r['thickness_mm']} | {float(r['impact_speed']):.0f} | {float(r['residual_velocity']):.1f} | "
+        lines.append(f"| {r['thickness_mm']} | {float(r['impact_speed']):g} | {float(r['residual_velocity']):.1f} | "
                      f"{outcome(r['directory'], r['perforated'])} | {hole_columns(r)} | {float(r['plug_mass']) * 1e6:.1f} | "
                      f"{float(r['peak_temperature']):.0f} | {r['material_points']} | {r['kept_going_failures']} | "
                      f"{r.get('unsupported_points', '0')} | {energy_error(r['directory'])} | {float(r['wall_time']):.0f} | {r['status']} |")
     lines.append("")
     lines.append("Outcome: `perforated` (left the plate with a steady velocity), `stopped` (turned back), "
-                 "`undecided at the end time` (still moving forward at 150 us: counted as not perforating "
-                 "by the fit and the bisection). Energy error: |E - E0| / E0 of the run's summary, E = kinetic + stored + dissipated - "
+                 "`undecided at the end time` (still moving forward at the 1 ms cap: left out of the fit, the "
+                 "bisection and the figures). Every run goes on until its outcome is settled, and after the exit "
+                 "until the hole has stopped changing (at most 60 us). Energy error: |E - E0| / E0 of the run's summary, E = kinetic + stored + dissipated - "
                  "external work. Gauge pin: the largest circle through the hole along the axis (`perforation_area`; "
                  "`-` for runs made before it was measured); open area: the whole uncovered area connected to the axis. "
                  "Wall times were measured with other campaign runs sharing the two cores.")
@@ -110,7 +112,7 @@ limit = out / "ballistic-limit" / "ballistic-limit.csv"
 if limit.exists():
     lines.append("## Ballistic limit\n")
     lines.append("`otm-var ballistic-limit cases/ballistics/quarter-1.27mm.toml --thickness 0.8,1.0,1.27,1.6 "
-                 "--range 100:400 --tolerance 20`\n")
+                 "--range 100:400 --tolerance 5`\n")
     lines.append("| H (mm) | v_bl (m/s) | no perforation at | perforation at | runs |")
     lines.append("|---|---|---|---|---|")
     for r in csv.DictReader(limit.open()):
@@ -118,6 +120,20 @@ if limit.exists():
                      f"{r['perforating']} | {r['runs']} |")
     lines.append("")
     lines.append(figure(out / "ballistic-limit" / "ballistic-limit.png", "ballistic-limit.png"))
+    fitted = out / "sweep" / "sweep-recht-ipson.toml"
+    if fitted.exists():
+        fits = tomllib.loads(fitted.read_text())
+        lines.append("### The two limits\n")
+        lines.append("| H (mm) | bisection (m/s) | Recht-Ipson (m/s) | difference | fit's a | fit's p | perforating runs in the fit |")
+        lines.append("|---|---|---|---|---|---|---|")
+        for r in csv.DictReader(limit.open()):
+            f = fits.get(f"{r['thickness_mm']}mm")
+            if f is None:
+                continue
+            b, ri = float(r["ballistic_limit"]), f["ballistic_limit"]
+            lines.append(f"| {r['thickness_mm']} | {b:.1f} | {ri:.1f} | {100 * (ri - b) / b:+.1f}% | {f['a']:.3f} | "
+                         f"{f['p']:.2f} | {f['perforating_runs']} |")
+        lines.append("")
 
 conv = out / "convergence" / "convergence.csv"
 if conv.exists():
@@ -163,28 +179,27 @@ if sens.exists():
                 lines.append(row(d.name, r))
     lines.append("")
 
-pictures = out / "pictures"
-if pictures.exists():
+pictures = sorted((out / "sweep").glob("quarter-*mm/V300"), key=lambda d: float(d.parent.name[8:-2]))
+if pictures:
     lines.append("## What happened: one run per thickness at 300 m/s\n")
-    lines.append("`otm-var run cases/ballistics/quarter-Hmm.toml --level LEVEL --set bodies.projectile.velocity=[0,0,-300] "
-                 "--set run.hole_settle_limit=60e-6`, then `otm-var plot`: the plate along the axis on the plate at rest "
+    lines.append("The sweep's runs at 300 m/s, drawn by `otm-var plot`: the plate along the axis on the plate at rest "
                  "(the plug left out; points coloured by plastic strain, failed points x, the largest gauge pin in magenta, "
                  "the sphere's outline in black) and a section through the axis coloured by temperature.\n")
     lines.append("| H (mm) | v_r (m/s) | gauge pin (mm^2) | open area (mm^2) | plug (mg) | hole settled at (us) | exit (us) |")
     lines.append("|---|---|---|---|---|---|---|")
-    for d in sorted(pictures.iterdir()):
+    for d in pictures:
         t = run_summary(d)
         if t is None or "ballistics" not in t:
             continue
         b = t["ballistics"]
-        lines.append(f"| {d.name.removeprefix('quarter-').removesuffix('mm')} | {b['residual_velocity']:.1f} | "
+        lines.append(f"| {d.parent.name.removeprefix('quarter-').removesuffix('mm')} | {b['residual_velocity']:.1f} | "
                      f"{b['perforation_area'] * 1e6:.1f} | {b.get('open_area', float('nan')) * 1e6:.1f} | "
                      f"{b['plug_mass'] * 1e6:.1f} | {b.get('hole_settle_time', float('nan')) * 1e6:.1f} | "
                      f"{b.get('exit_time', float('nan')) * 1e6:.1f} |")
     lines.append("")
-    for d in sorted(pictures.iterdir()):
-        lines.append(figure(d / "plate-axial.png", f"{d.name}-axial.png"))
-        lines.append(figure(d / "section.png", f"{d.name}-section.png"))
+    for d in pictures:
+        lines.append(figure(d / "plate-axial.png", f"{d.parent.name}-axial.png"))
+        lines.append(figure(d / "section.png", f"{d.parent.name}-section.png"))
 
 taylor = out / "taylor" / "summary.toml"
 if taylor.exists():

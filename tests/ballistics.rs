@@ -304,6 +304,75 @@ fn a_sweep_resumes_without_redoing_finished_runs() {
         runs.iter().map(|d| std::fs::metadata(d.join("summary.toml")).unwrap().modified().unwrap()).collect();
     assert_eq!(stamps, again, "finished runs are not rewritten");
     assert_eq!(std::fs::read_to_string(out.join("sweep.csv")).unwrap(), csv, "the same table");
+    // Undecided at 1 us, the run at 150 m/s is run again when the end time grows to 2 us; four
+    // speeds above a limit of 142.5 m/s join it (150 m/s once: 142.5 + 7.5).
+    let limits = out.join("limits.csv");
+    std::fs::write(&limits, "thickness_mm,ballistic_limit,not_perforating,perforating,runs\n0.8,142.5,140,145,8\n")
+        .unwrap();
+    let third = otm()
+        .arg("sweep")
+        .arg(&case)
+        .args(["--level", "coarse", "--speeds", "150", "--jobs", "2", "--set", "run.end_time=2e-6", "--above-limits"])
+        .arg(&limits)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(third.status.success(), "{}", String::from_utf8_lossy(&third.stderr));
+    let log = String::from_utf8_lossy(&third.stderr);
+    assert!(log.contains("undecided at the end time at 1.0 us, and the end time is now 2.0 us: run again"), "{log}");
+    let table = otm_var::ballistics::campaign::read_records(&out.join("sweep.csv")).unwrap();
+    let speeds: Vec<f64> = table.iter().map(|r| r.impact_speed).collect();
+    assert_eq!(speeds, [150.0, 157.5, 165.0, 172.5], "{speeds:?}");
+    for r in &table {
+        assert_eq!((r.outcome.as_str(), r.settled, r.usable()), ("undecided at the end time", false, false), "{r:?}");
+        let summary: toml::Table =
+            std::fs::read_to_string(Path::new(&r.directory).join("summary.toml")).unwrap().parse().unwrap();
+        assert!((summary["final_time"].as_float().unwrap() - 2e-6).abs() < 1e-12, "{summary:?}");
+    }
+    // A limit file without the plate's thickness is refused by name.
+    std::fs::write(&limits, "thickness_mm,ballistic_limit,not_perforating,perforating,runs\n1.6,240,235,245,8\n")
+        .unwrap();
+    let refused = otm()
+        .arg("sweep")
+        .arg(&case)
+        .args(["--level", "coarse", "--speeds", "150", "--above-limits"])
+        .arg(&limits)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        !refused.status.success() && stderr.contains("limits.csv: no ballistic limit for the 0.8 mm plate"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// The bisection never counts a run whose outcome is not settled: at an end time of 1 us the
+/// low end has decided nothing, and the bisection of that thickness stops, naming the run.
+#[test]
+fn a_bisection_stops_on_an_unsettled_run() {
+    let out = scratch("unsettled-bisection");
+    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ballistics/quarter-0.8mm.toml");
+    let r = otm()
+        .arg("ballistic-limit")
+        .arg(&case)
+        .args(["--level", "coarse", "--range", "100:400", "--set", "run.end_time=1e-6", "--quiet", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(
+            "V100: the outcome is not settled at the end time (undecided at the end time): raise run.end_time"
+        ),
+        "{stderr}"
+    );
+    let csv = std::fs::read_to_string(out.join("ballistic-limit.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1, "no limit written: {csv}");
     std::fs::remove_dir_all(&out).unwrap();
 }
 

@@ -8,6 +8,8 @@
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
+pub use super::fits::{fit_convergence, fit_recht_ipson, recht_ipson};
+
 /// The measures of one finished ballistic run (a row of a sweep's CSV).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RunRecord {
@@ -35,6 +37,15 @@ pub struct RunRecord {
     /// `perforation_area` was the open area).
     #[serde(default = "not_measured")]
     pub open_area: f64,
+    /// The `[ballistics]` outcome (`perforated`, `stopped`, `undecided at the end time`, ...);
+    /// empty in tables before 2026-12-19.
+    #[serde(default)]
+    pub outcome: String,
+    /// Whether the outcome was settled when the run ended (the projectile turned back, or left
+    /// with a steady velocity and the hole stopped changing where the run waited for it).
+    /// Tables before 2026-12-19 did not say: their runs are taken as settled.
+    #[serde(default = "settled_before_it_was_recorded")]
+    pub settled: bool,
     pub status: String,
     pub directory: String,
 }
@@ -43,10 +54,17 @@ fn not_measured() -> f64 {
     f64::NAN
 }
 
+fn settled_before_it_was_recorded() -> bool {
+    true
+}
+
 impl RunRecord {
-    /// A run that ended in a numerical failure measures nothing: fits leave it out.
+    /// A run that ended in a numerical failure measures nothing, and one whose outcome was not
+    /// settled at its end time (still moving on in the plate, or its exit velocity not yet
+    /// steady) has not decided whether it perforates: the fits, the bisection and the figures
+    /// leave both out.
     pub fn usable(&self) -> bool {
-        !self.status.starts_with("failed")
+        !self.status.starts_with("failed") && self.settled
     }
 }
 
@@ -215,19 +233,24 @@ impl Launcher {
     pub fn run_one(&self, spec: &RunSpec) -> Result<()> {
         let summary = spec.directory.join("summary.toml");
         let mut command = std::process::Command::new(&self.program);
-        if summary.exists() {
-            let status = status_of(&summary)?;
-            if status != "interrupted" {
-                if !self.quiet {
-                    eprintln!("otm-var: {} done ({status}), not redone", spec.directory.display());
-                }
-                return Ok(());
+        let state = state_of(spec)?;
+        if let RunState::Done(status) = &state {
+            if !self.quiet {
+                eprintln!("otm-var: {} done ({status}), not redone", spec.directory.display());
             }
+            return Ok(());
+        }
+        if state == RunState::Interrupted {
             if !self.quiet {
                 eprintln!("otm-var: resuming {} from its checkpoint", spec.directory.display());
             }
             command.arg("resume").arg(&spec.directory);
         } else {
+            if let RunState::Unsettled(why) = &state {
+                if !self.quiet {
+                    eprintln!("otm-var: {}: {why}: run again", spec.directory.display());
+                }
+            }
             command.arg("run").arg(&spec.case);
             if let Some(level) = &spec.level {
                 command.arg("--level").arg(level);
@@ -263,10 +286,63 @@ fn read_summary(path: &Path) -> Result<toml::Table> {
     text.parse::<toml::Table>().with_context(|| format!("{}: not a summary", path.display()))
 }
 
-/// Whether a spec's directory holds a finished run (a summary that is not `interrupted`).
+/// Where a spec's run stands.
+#[derive(Clone, Debug, PartialEq)]
+enum RunState {
+    /// No summary: not run, or killed before it wrote one.
+    NotRun,
+    /// Stopped by a signal with a checkpoint: resumed.
+    Interrupted,
+    /// Ended unsettled before what the spec now asks (a longer end time, or waiting for the
+    /// hole to stop changing): run again from the start, since no checkpoint is kept at the
+    /// end of a run.
+    Unsettled(String),
+    /// Finished (its status).
+    Done(String),
+}
+
+/// Where a spec's run stands: a run that ended unsettled at an end time shorter than the
+/// spec's case now sets (or perforated without waiting for the hole that the case now waits
+/// for) is not done.
+fn state_of(spec: &RunSpec) -> Result<RunState> {
+    let path = spec.directory.join("summary.toml");
+    if !path.exists() {
+        return Ok(RunState::NotRun);
+    }
+    let t = read_summary(&path)?;
+    let status = t.get("status").and_then(|s| s.as_str()).unwrap_or("unknown").to_string();
+    if status == "interrupted" {
+        return Ok(RunState::Interrupted);
+    }
+    let Some(b) = t.get("ballistics").and_then(|b| b.as_table()) else { return Ok(RunState::Done(status)) };
+    if status.starts_with("failed") {
+        return Ok(RunState::Done(status));
+    }
+    let overrides: Vec<crate::case::Override> = spec
+        .overrides
+        .iter()
+        .map(|o| crate::case::Override::parse(o).map_err(anyhow::Error::msg))
+        .collect::<Result<_>>()?;
+    let run = crate::case::LoadedCase::load(&spec.case, spec.level.as_deref(), &overrides)?.case.run;
+    let reached = t.get("final_time").and_then(|v| v.as_float()).unwrap_or(0.0);
+    let outcome = b.get("outcome").and_then(|v| v.as_str()).unwrap_or("");
+    let perforated = outcome == "perforated";
+    if !(perforated || outcome == "stopped") && reached < run.end_time * (1.0 - 1e-9) {
+        return Ok(RunState::Unsettled(format!(
+            "{outcome} at {:.1} us, and the end time is now {:.1} us",
+            reached * 1e6,
+            run.end_time * 1e6
+        )));
+    }
+    if perforated && run.hole_settle_limit > 0.0 && b.get("hole_settle_time").is_none() {
+        return Ok(RunState::Unsettled("perforated, but the hole was not watched until it stopped changing".into()));
+    }
+    Ok(RunState::Done(status))
+}
+
+/// Whether a spec's directory holds a finished run.
 fn finished(spec: &RunSpec) -> bool {
-    let summary = spec.directory.join("summary.toml");
-    summary.exists() && status_of(&summary).is_ok_and(|s| s != "interrupted")
+    matches!(state_of(spec), Ok(RunState::Done(_)))
 }
 
 fn status_of(summary: &Path) -> Result<String> {
@@ -290,6 +366,7 @@ pub fn read_record(spec: &RunSpec) -> Result<RunRecord> {
         .and_then(|m| m.as_float())
         .unwrap_or(f64::NAN)
         * num(b, "symmetry_factor").unwrap_or(1.0);
+    let outcome = b.get("outcome").and_then(|v| v.as_str()).unwrap_or("");
     Ok(RunRecord {
         thickness_mm: thickness_of(&spec.case).unwrap_or(f64::NAN),
         impact_speed: spec.impact_speed,
@@ -305,6 +382,8 @@ pub fn read_record(spec: &RunSpec) -> Result<RunRecord> {
         kept_going_failures: t.get("kept_going_failures").and_then(|v| v.as_integer()).unwrap_or(0),
         unsupported_points: t.get("unsupported_points").and_then(|v| v.as_integer()).unwrap_or(0),
         open_area: num(b, "open_area").unwrap_or(f64::NAN),
+        outcome: outcome.to_string(),
+        settled: b.get("settled").and_then(|v| v.as_bool()).unwrap_or(outcome == "perforated" || outcome == "stopped"),
         status: t.get("status").and_then(|s| s.as_str()).unwrap_or("unknown").to_string(),
         directory: spec.directory.display().to_string(),
     })
@@ -326,6 +405,29 @@ pub fn read_records(path: &Path) -> Result<Vec<RunRecord>> {
     r.deserialize()
         .enumerate()
         .map(|(i, row)| row.with_context(|| format!("{}: row {}", path.display(), i + 2)))
+        .collect()
+}
+
+/// The speeds above a ballistic limit that `--above-limits` adds (m/s).
+pub const ABOVE_LIMIT: [f64; 4] = [7.5, 15.0, 22.5, 30.0];
+
+/// `(thickness_mm, ballistic_limit)` rows of a `ballistic-limit.csv`.
+pub fn read_limits(path: &Path) -> Result<Vec<(f64, f64)>> {
+    #[derive(serde::Deserialize)]
+    struct Row {
+        thickness_mm: f64,
+        ballistic_limit: f64,
+    }
+    let mut r = csv::Reader::from_path(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    r.deserialize()
+        .enumerate()
+        .map(|(i, row)| {
+            let row: Row = row.with_context(|| format!("{}: row {}", path.display(), i + 2))?;
+            if !(row.ballistic_limit > 0.0 && row.ballistic_limit.is_finite()) {
+                bail!("{}: row {}: ballistic_limit must be positive and finite", path.display(), i + 2);
+            }
+            Ok((row.thickness_mm, row.ballistic_limit))
+        })
         .collect()
 }
 
@@ -430,116 +532,6 @@ pub fn bisect(lo: f64, hi: f64, tolerance: f64, mut perforates: impl FnMut(f64) 
     Ok(b.bracket().expect("both ends observed"))
 }
 
-/// Least-squares fit of `v_r - v_inf = C N^alpha` (METHOD 7): for each `alpha` the best
-/// `(v_inf, C)` is linear least squares; `alpha` is found by golden-section search on the
-/// residual over `[-4, -0.05]` after a coarse scan. Returns `(v_inf, C, alpha, rms residual)`.
-pub fn fit_convergence(data: &[(f64, f64)]) -> Result<(f64, f64, f64, f64)> {
-    if data.len() < 3 {
-        bail!("a convergence fit needs at least three levels, got {}", data.len());
-    }
-    let solve = |alpha: f64| -> (f64, f64, f64) {
-        // v = v_inf + C x, x = N^alpha.
-        let n = data.len() as f64;
-        let (sx, sv, sxx, sxv) = data.iter().fold((0.0, 0.0, 0.0, 0.0), |(sx, sv, sxx, sxv), (nn, v)| {
-            let x = nn.powf(alpha);
-            (sx + x, sv + v, sxx + x * x, sxv + x * v)
-        });
-        let det = n * sxx - sx * sx;
-        let c = if det.abs() > 0.0 { (n * sxv - sx * sv) / det } else { 0.0 };
-        let v_inf = (sv - c * sx) / n;
-        let r2: f64 = data.iter().map(|(nn, v)| (v - v_inf - c * nn.powf(alpha)).powi(2)).sum();
-        (v_inf, c, r2)
-    };
-    let (lo, hi) = (-4.0f64, -0.05f64);
-    let scan = 400;
-    let mut best = (lo, f64::INFINITY);
-    for i in 0..=scan {
-        let a = lo + (hi - lo) * i as f64 / scan as f64;
-        let r = solve(a).2;
-        if r < best.1 {
-            best = (a, r);
-        }
-    }
-    let step = (hi - lo) / scan as f64;
-    let (mut a, mut b) = ((best.0 - step).max(lo), (best.0 + step).min(hi));
-    let g = 0.5 * (5f64.sqrt() - 1.0);
-    for _ in 0..100 {
-        let (c, d) = (b - g * (b - a), a + g * (b - a));
-        if solve(c).2 < solve(d).2 {
-            b = d;
-        } else {
-            a = c;
-        }
-    }
-    let alpha = 0.5 * (a + b);
-    let (v_inf, c, r2) = solve(alpha);
-    Ok((v_inf, c, alpha, (r2 / data.len() as f64).sqrt()))
-}
-
-/// The Recht-Ipson curve `v_r = a (v_i^p - v_bl^p)^(1/p)` above `v_bl`, 0 below.
-pub fn recht_ipson(v_i: f64, a: f64, p: f64, v_bl: f64) -> f64 {
-    if v_i <= v_bl {
-        0.0
-    } else {
-        a * (v_i.powf(p) - v_bl.powf(p)).powf(1.0 / p)
-    }
-}
-
-/// Least-squares fit of `a`, `p`, `v_bl` to `(v_i, v_r)` (every run, stopped ones with
-/// `v_r = 0`): `a` in closed form for each `(p, v_bl)`, a scan over `p in [1, 6]` and `v_bl`
-/// between 0 and the slowest perforating speed, refined by a finer scan about the best.
-/// Returns `(a, p, v_bl, rms residual)`.
-pub fn fit_recht_ipson(data: &[(f64, f64)]) -> Result<(f64, f64, f64, f64)> {
-    if let Some((v, r)) = data.iter().find(|(v, r)| !(v.is_finite() && r.is_finite() && *v > 0.0 && *r >= 0.0)) {
-        bail!("a run has impact speed {v} and residual velocity {r}: both must be finite, the speed positive");
-    }
-    let distinct = |speeds: &mut Vec<f64>| {
-        speeds.sort_by(f64::total_cmp);
-        speeds.dedup();
-        speeds.len()
-    };
-    let mut perforating: Vec<f64> = data.iter().filter(|(_, r)| *r > 0.0).map(|(v, _)| *v).collect();
-    if distinct(&mut perforating) < 2 {
-        bail!("a Recht-Ipson fit needs perforating runs at two speeds at least, got {}", perforating.len());
-    }
-    let mut speeds: Vec<f64> = data.iter().map(|(v, _)| *v).collect();
-    if distinct(&mut speeds) < 3 {
-        bail!("a Recht-Ipson fit (three parameters) needs runs at three speeds at least, got {}", speeds.len());
-    }
-    let slowest = perforating.iter().copied().fold(f64::INFINITY, f64::min);
-    let solve = |p: f64, v_bl: f64| -> (f64, f64) {
-        let (sgg, sgv) = data.iter().fold((0.0, 0.0), |(sgg, sgv), (v, r)| {
-            let g = recht_ipson(*v, 1.0, p, v_bl);
-            (sgg + g * g, sgv + g * r)
-        });
-        let a = if sgg > 0.0 { sgv / sgg } else { 0.0 };
-        let r2 = data.iter().map(|(v, r)| (r - recht_ipson(*v, a, p, v_bl)).powi(2)).sum();
-        (a, r2)
-    };
-    let mut best = (1.0, 0.0, f64::INFINITY);
-    let (mut p_lo, mut p_hi, mut v_lo, mut v_hi) = (1.0, 6.0, 0.0, slowest * (1.0 - 1e-9));
-    for _ in 0..4 {
-        for i in 0..=100 {
-            let p = p_lo + (p_hi - p_lo) * i as f64 / 100.0;
-            for j in 0..=100 {
-                let v_bl = v_lo + (v_hi - v_lo) * j as f64 / 100.0;
-                let r2 = solve(p, v_bl).1;
-                if r2 < best.2 {
-                    best = (p, v_bl, r2);
-                }
-            }
-        }
-        let (dp, dv) = ((p_hi - p_lo) / 50.0, (v_hi - v_lo) / 50.0);
-        p_lo = (best.0 - dp).max(1.0);
-        p_hi = (best.0 + dp).min(6.0);
-        v_lo = (best.1 - dv).max(0.0);
-        v_hi = (best.1 + dv).min(slowest * (1.0 - 1e-9));
-    }
-    let (p, v_bl, r2) = best;
-    let a = solve(p, v_bl).0;
-    Ok((a, p, v_bl, (r2 / data.len() as f64).sqrt()))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -559,29 +551,6 @@ mod tests {
         assert_eq!(calls.len(), 8, "{calls:?}");
         assert!(bisect(200.0, 400.0, 5.0, |v| Ok(v >= limit)).is_err(), "the low end perforates");
         assert!(bisect(100.0, 150.0, 5.0, |v| Ok(v >= limit)).is_err(), "the high end does not");
-    }
-
-    #[test]
-    fn convergence_fit_recovers_a_power_law() {
-        let data: Vec<(f64, f64)> =
-            [1e3f64, 8e3, 6.4e4, 5.1e5].iter().map(|n| (*n, 250.0 + 900.0 * n.powf(-0.4))).collect();
-        let (v_inf, c, alpha, rms) = fit_convergence(&data).unwrap();
-        assert!((v_inf - 250.0).abs() < 1e-3, "v_inf {v_inf}");
-        assert!((alpha + 0.4).abs() < 1e-4, "alpha {alpha}");
-        assert!((c - 900.0).abs() < 0.5, "C {c}");
-        assert!(rms < 1e-3);
-    }
-
-    #[test]
-    fn recht_ipson_fit_recovers_its_parameters() {
-        let (a, p, v_bl) = (0.8, 2.0, 180.0);
-        let data: Vec<(f64, f64)> = [120.0, 150.0, 200.0, 250.0, 300.0, 350.0, 400.0]
-            .iter()
-            .map(|v| (*v, recht_ipson(*v, a, p, v_bl)))
-            .collect();
-        let (fa, fp, fv, rms) = fit_recht_ipson(&data).unwrap();
-        assert!((fa - a).abs() < 1e-2 && (fp - p).abs() < 0.05 && (fv - v_bl).abs() < 1.0, "{fa} {fp} {fv}");
-        assert!(rms < 0.5, "rms {rms}");
     }
 
     #[test]

@@ -461,6 +461,7 @@ impl BallisticMonitor {
         t.insert("residual_velocity".into(), (if perforated { v.max(0.0) } else { 0.0 }).into());
         t.insert("perforated".into(), perforated.into());
         t.insert("outcome".into(), outcome.into());
+        t.insert("settled".into(), self.settled().into());
         if let Some(time) = time {
             t.insert(if perforated { "exit_time" } else { "stop_time" }.into(), time.into());
         }

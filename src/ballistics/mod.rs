@@ -4,6 +4,7 @@
 //! array jobs.
 
 pub mod campaign;
+pub mod fits;
 pub mod hole;
 pub mod measures;
 pub mod slurm;

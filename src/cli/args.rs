@@ -215,6 +215,11 @@ pub struct SweepArgs {
     /// Plate thicknesses (mm), comma-separated: the sibling cases `...-Hmm.toml`.
     #[arg(long, value_delimiter = ',')]
     pub thicknesses: Vec<String>,
+    /// Also run four speeds within 30 m/s above each thickness's ballistic limit (limit + 7.5,
+    /// 15, 22.5 and 30 m/s), the limits read from a `ballistic-limit.csv` of `otm-var
+    /// ballistic-limit`: the Recht-Ipson fit is steepest there.
+    #[arg(long, value_name = "CSV")]
+    pub above_limits: Option<PathBuf>,
 }
 
 /// Options of `otm-var ballistic-limit`.

@@ -91,8 +91,20 @@ fn label(h: f64) -> String {
 pub fn sweep(args: &SweepArgs) -> Result<()> {
     let (out, launcher) = setup(&args.campaign, "sweep")?;
     let speeds = campaign::parse_speeds(&args.speeds)?;
+    let limits = args.above_limits.as_deref().map(campaign::read_limits).transpose()?;
     let mut specs = Vec::new();
     for case in cases(&args.campaign.case, &args.thicknesses)? {
+        let mut speeds = speeds.clone();
+        if let (Some(limits), Some(path)) = (&limits, &args.above_limits) {
+            let h = campaign::thickness_of(&case).unwrap_or(f64::NAN);
+            let Some((_, v_bl)) = limits.iter().find(|(t, _)| (t - h).abs() < 1e-9) else {
+                bail!("{}: no ballistic limit for the {h} mm plate ({})", path.display(), case.display());
+            };
+            // To 0.1 m/s, so that the directories' names stay short.
+            speeds.extend(campaign::ABOVE_LIMIT.iter().map(|dv| ((v_bl + dv) * 10.0).round() / 10.0));
+            speeds.sort_by(f64::total_cmp);
+            speeds.dedup();
+        }
         for v in &speeds {
             let dir = out.join(stem(&case)).join(campaign::speed_label(*v));
             specs.push(spec(&args.campaign, &case, *v, dir, None));
@@ -115,15 +127,16 @@ pub fn sweep(args: &SweepArgs) -> Result<()> {
 
 fn print_records(records: &[RunRecord]) {
     println!(
-        "thickness_mm,impact_speed,residual_velocity,perforated,perforation_area_mm2,open_area_mm2,plug_mass_g,peak_temperature,status"
+        "thickness_mm,impact_speed,residual_velocity,perforated,outcome,perforation_area_mm2,open_area_mm2,plug_mass_g,peak_temperature,status"
     );
     for r in records {
         println!(
-            "{},{},{:.1},{},{:.2},{:.2},{:.4},{:.0},{}",
+            "{},{},{:.1},{},{},{:.2},{:.2},{:.4},{:.0},{}",
             r.thickness_mm,
             r.impact_speed,
             r.residual_velocity,
             r.perforated,
+            r.outcome,
             r.perforation_area * 1e6,
             r.open_area * 1e6,
             r.plug_mass * 1e3,
@@ -228,6 +241,14 @@ pub fn ballistic_limit(args: &LimitArgs) -> Result<()> {
             *runs += 1;
             if record.status.starts_with("failed") {
                 *error = Some(anyhow::anyhow!("{}: the run failed ({})", record.directory, record.status));
+            } else if !record.settled {
+                // Counting it either way would put the limit on the wrong side of a run that
+                // has not decided.
+                *error = Some(anyhow::anyhow!(
+                    "{}: the outcome is not settled at the end time ({}): raise run.end_time",
+                    record.directory,
+                    record.outcome
+                ));
             } else if let Err(e) = bisection.observe(record.perforated) {
                 *error = Some(e.context(format!("{}", cases[i].display())));
             }
@@ -242,7 +263,7 @@ pub fn ballistic_limit(args: &LimitArgs) -> Result<()> {
         .collect();
     let mut rows = String::from("thickness_mm,ballistic_limit,not_perforating,perforating,runs\n");
     let mut points = Vec::new();
-    // A thickness whose bisection stopped on a failed run is reported; the others are written.
+    // A thickness whose bisection stopped on a failed or unsettled run is reported; the others are written.
     let mut failed = Vec::new();
     for r in results {
         let (h, b, runs) = match r {
@@ -276,7 +297,9 @@ pub fn ballistic_limit(args: &LimitArgs) -> Result<()> {
         println!("wrote {}", p.display());
     }
     match failed.into_iter().next() {
-        Some(first) => Err(first.context("a bisection stopped on a failed run (the other thicknesses are written)")),
+        Some(first) => {
+            Err(first.context("a bisection stopped on a failed or unsettled run (the other thicknesses are written)"))
+        }
         None => Ok(()),
     }
 }
@@ -376,7 +399,7 @@ pub fn fit_recht_ipson(csv: &Path) -> Result<()> {
     let mut series = Vec::new();
     for (g, group) in by_thickness(&records).values().enumerate() {
         let h = group[0].thickness_mm;
-        // Runs that ended in a numerical failure measured nothing.
+        // Runs that ended in a numerical failure measured nothing; unsettled ones decided nothing.
         let points: Vec<(f64, f64)> =
             group.iter().filter(|r| r.usable()).map(|r| (r.impact_speed, r.residual_velocity)).collect();
         let (a, p, v_bl, rms) =
