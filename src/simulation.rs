@@ -48,6 +48,8 @@ pub struct Settings {
     /// Variational mode: relative residual of Newton, and its iteration limit.
     pub newton_tolerance: f64,
     pub max_newton_iterations: usize,
+    /// `solver.max_plastic_increment`: the step's target largest plastic strain increment.
+    pub max_plastic_increment: Option<f64>,
     /// `--keep-going`: a material point whose constitutive update fails (det F <= 0,
     /// non-finite values, no plastic return) is failed instead of stopping the run.
     pub keep_going: bool,
@@ -119,6 +121,9 @@ pub struct Simulation {
     /// equation had no root.
     pub energy_target: Option<f64>,
     pub energy_root_failures: u64,
+    /// The largest equivalent plastic strain increment of an unfailed point in the last step
+    /// (for `solver.max_plastic_increment`).
+    pub largest_plastic_increment: f64,
 }
 
 impl Simulation {

@@ -139,6 +139,10 @@ fn bad_inputs() -> Vec<(String, &'static str)> {
             BASE.replace("output_interval = 1e-6", "output_interval = 1e-6\nmode_after_exit = \"variational\"\ncfl_after_exit = 0.0"),
             "key `run.cfl_after_exit`: must be positive",
         ),
+        (
+            BASE.replace("[[materials]]", "[solver]\nmax_plastic_increment = -0.1\n\n[[materials]]"),
+            "key `solver.max_plastic_increment`: must be positive",
+        ),
         // Quasi-static steps need the variational mode with fixed steps.
         (
             BASE.replace("[[materials]]", "[solver]\ninertia = false\n\n[[materials]]"),

@@ -131,3 +131,41 @@ fn a_plastic_impact_in_variational_mode_books_its_energy() {
     assert!(d.plastic_work >= 0.5 * initial, "the impact must be mostly plastic: {} of {initial} J", d.plastic_work);
     assert!(largest <= 5e-3 * initial, "energy not booked: {largest:e} J of {initial} J");
 }
+
+/// `solver.max_plastic_increment`: after a step whose largest plastic strain increment was
+/// `e`, the next variational step is at most the last one times `target / e` (within 0.1 and
+/// 2 times the last); on the J2 rod at the anvil at cfl 4 the control binds (the steps are
+/// shorter than the `cfl` step) and holds the increments near the target.
+#[test]
+fn the_plastic_increment_control_cuts_the_step_where_points_flow() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/verification/j2-taylor-bar.toml");
+    let target = 0.01;
+    let overrides: Vec<Override> =
+        ["run.mode=\"variational\"", "solver.cfl=4.0", &format!("solver.max_plastic_increment={target}")]
+            .iter()
+            .map(|o| Override::parse(o).unwrap())
+            .collect();
+    let mut sim = Simulation::new(&LoadedCase::load(&path, None, &overrides).unwrap()).unwrap();
+    let (mut bound, mut largest_seen) = (0, 0.0_f64);
+    for _ in 0..12 {
+        let (dt, increment) = (sim.last.dt, sim.largest_plastic_increment);
+        let cfl_step = sim.stable_step().0;
+        sim.advance().unwrap();
+        if dt > 0.0 && increment > 0.0 {
+            let allowed = dt * (target / increment).clamp(0.1, 2.0);
+            assert!(
+                sim.last.dt <= allowed * (1.0 + 1e-12),
+                "step {} after {dt:e} s with increment {increment}: {:e} s",
+                sim.step,
+                sim.last.dt
+            );
+            if allowed < cfl_step {
+                bound += 1;
+            }
+        }
+        largest_seen = largest_seen.max(sim.largest_plastic_increment);
+    }
+    println!("the control bound {bound} of 12 steps; largest increment {largest_seen:.4}");
+    assert!(bound > 0, "the control never bound");
+    assert!(largest_seen < 20.0 * target, "largest increment {largest_seen} against the target {target}");
+}

@@ -118,6 +118,12 @@ pub struct SolverSection {
     /// loading) **(ours)**. Default `true`.
     #[serde(default = "default_true")]
     pub inertia: bool,
+    /// The largest equivalent plastic strain increment a step should take at any unfailed
+    /// material point: the next step is the last one times `max_plastic_increment / (its
+    /// largest increment)`, between 0.1 and 2 times the last, never above the `cfl` step
+    /// (the plastic-increment control of implicit codes) **(ours, #20)**. Absent: no control.
+    #[serde(default)]
+    pub max_plastic_increment: Option<f64>,
 }
 
 fn default_true() -> bool {

@@ -99,6 +99,9 @@ impl Case {
             return Err((key(&["solver", "lme_tolerance"]), format!("must lie in (0, 1), got {}", s.lme_tolerance)));
         }
         positive(key(&["solver", "newton_tolerance"]), s.newton_tolerance)?;
+        if let Some(increment) = s.max_plastic_increment {
+            positive(key(&["solver", "max_plastic_increment"]), increment)?;
+        }
         if self.materials.is_empty() {
             return Err((key(&["materials"]), "at least one [[materials]] entry is needed".into()));
         }

@@ -118,6 +118,7 @@ impl Simulation {
             keep_going: false,
             newton_tolerance: s.newton_tolerance,
             max_newton_iterations: s.max_newton_iterations as usize,
+            max_plastic_increment: s.max_plastic_increment,
         };
 
         let n_points = d.point_count();
@@ -195,6 +196,7 @@ impl Simulation {
             linear_iterations: 0,
             energy_target: None,
             energy_root_failures: 0,
+            largest_plastic_increment: 0.0,
         };
         sim.shape = sim.build_shape_functions()?;
         sim.nodes.mass = sim.shape.gather_scalar(&sim.points.mass, n_nodes);

@@ -121,6 +121,18 @@ impl Simulation {
             .reduce(|| f64::INFINITY, f64::min)
     }
 
+    /// The step `solver.max_plastic_increment` allows: the last one times the target over the
+    /// last step's largest plastic strain increment, within `[0.1, 2]` times the last
+    /// (unbounded without the control, before the first step, or when nothing flowed).
+    fn plastic_increment_step(&self) -> f64 {
+        match self.settings.max_plastic_increment {
+            Some(target) if self.last.dt > 0.0 && self.largest_plastic_increment > 0.0 => {
+                self.last.dt * (target / self.largest_plastic_increment).clamp(0.1, 2.0)
+            }
+            _ => f64::INFINITY,
+        }
+    }
+
     /// The step size, its limiting material point, and for explicit steps the nodes' kick
     /// masses. The step is the material points' `cfl` step, cut to the nodal (Gershgorin)
     /// bound `NODAL_STEP_SAFETY 2 sqrt(m_a / R_a)` but not below `NODAL_STEP_FLOOR` of it. A
@@ -141,7 +153,7 @@ impl Simulation {
             // Every material point has failed: nothing limits the step but the last one
             // (the fragments fly freely).
             _ if limiting == usize::MAX && self.last.dt > 0.0 => self.last.dt,
-            _ => stable.min(nodal.max(NODAL_STEP_FLOOR * stable)),
+            _ => stable.min(nodal.max(NODAL_STEP_FLOOR * stable)).min(self.plastic_increment_step()),
         };
         if !(h.is_finite() && h > MIN_STEP_FRACTION * self.settings.end_time) {
             let point = (limiting != usize::MAX).then_some(limiting);

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Layout version of `state.bin`.
-pub const FORMAT: u32 = 13;
+pub const FORMAT: u32 = 14;
 /// The checkpoint directory inside a run's output directory.
 pub const DIRECTORY: &str = "checkpoint";
 const FILE: &str = "state.bin";
@@ -62,6 +62,7 @@ pub struct SimulationState {
     pub peak_added_mass: Vec<f64>,
     pub energy_target: Option<f64>,
     pub energy_root_failures: u64,
+    pub largest_plastic_increment: f64,
     pub nodes: Nodes,
     pub points: MaterialPoints,
     pub shape: ShapeFunctions,
@@ -112,6 +113,7 @@ impl SimulationState {
             peak_added_mass: sim.peak_added_mass.clone(),
             energy_target: sim.energy_target,
             energy_root_failures: sim.energy_root_failures,
+            largest_plastic_increment: sim.largest_plastic_increment,
             nodes: sim.nodes.clone(),
             points: sim.points.clone(),
             shape: sim.shape.clone(),
@@ -143,6 +145,7 @@ impl SimulationState {
         sim.peak_added_mass = self.peak_added_mass;
         sim.energy_target = self.energy_target;
         sim.energy_root_failures = self.energy_root_failures;
+        sim.largest_plastic_increment = self.largest_plastic_increment;
         sim.nodes = self.nodes;
         sim.points = self.points;
         sim.shape = self.shape;
