@@ -201,6 +201,38 @@ if pictures:
         lines.append(figure(d / "plate-axial.png", f"{d.parent.name}-axial.png"))
         lines.append(figure(d / "section.png", f"{d.parent.name}-section.png"))
 
+scale = out / "fracture-scale"
+if scale.exists():
+    lines.append("## Fracture scale: eps fixed against eps = 3 spacings (1.27 mm, 300 m/s)\n")
+    lines.append("`sh scripts/fracture_scale.sh`: the eigenerosion ball fixed at eps = 0.9 mm (the shipped cases; "
+                 "the convergence runs above) against eps = 3 plate spacings (1.35, 0.9, 0.6 mm at the coarse, medium "
+                 "and fine levels' 0.45, 0.3, 0.2 mm: the medium run is the same in both). A study of the method's "
+                 "convergence, never a fit to a measurement.\n")
+    lines.append("| level | eps (mm) | eps / h | v_r (m/s) | plug (mg) | gauge pin (mm^2) | open area (mm^2) | "
+                 "failed plate points | steps | wall (s) |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|")
+    spacing = {"coarse": 0.45, "medium": 0.3, "fine": 0.2}
+    rows = [(level, 0.9, out / "convergence" / level) for level in ("coarse", "medium", "fine")]
+    rows += [("coarse", 1.35, scale / "eps-3h-coarse"), ("fine", 0.6, scale / "eps-3h-fine")]
+    for level, eps, d in sorted(rows, key=lambda r: (r[1] != 0.9, spacing[r[0]] * -1)):
+        t = run_summary(d)
+        if t is None or "ballistics" not in t:
+            lines.append(f"| {level} | {eps} | {eps / spacing[level]:.0f} | (not run) | | | | | | |")
+            continue
+        b = t["ballistics"]
+        lines.append(f"| {level} | {eps} | {eps / spacing[level]:.0f} | {b['residual_velocity']:.1f} | "
+                     f"{b['plug_mass'] * 1e6:.1f} | {b['perforation_area'] * 1e6:.1f} | "
+                     f"{b.get('open_area', float('nan')) * 1e6:.1f} | {t['bodies']['plate']['failed_points']} | "
+                     f"{t['steps']} | {t['wall_time']:.0f} |")
+    lines.append("")
+    limit_3h = scale / "limit-eps-3h-coarse" / "ballistic-limit.csv"
+    if limit_3h.exists() and limit.exists():
+        fixed = {r["thickness_mm"]: r for r in csv.DictReader(limit.open())}.get("1.27")
+        for r in csv.DictReader(limit_3h.open()):
+            lines.append(f"Ballistic limit at the coarse level (bisection to 5 m/s): eps = 1.35 mm (3 spacings) "
+                         f"{float(r['ballistic_limit']):.1f} m/s"
+                         + (f", eps = 0.9 mm {float(fixed['ballistic_limit']):.1f} m/s" if fixed else "") + ".\n")
+
 taylor = out / "taylor" / "summary.toml"
 if taylor.exists():
     t = tomllib.loads(taylor.read_text())
