@@ -330,6 +330,36 @@ fn a_sweep_resumes_without_redoing_finished_runs() {
             std::fs::read_to_string(Path::new(&r.directory).join("summary.toml")).unwrap().parse().unwrap();
         assert!((summary["final_time"].as_float().unwrap() - 2e-6).abs() < 1e-12, "{summary:?}");
     }
+    // An interrupted run whose checkpoint another solver wrote (its format) starts again.
+    let interrupted = out.join("quarter-0.8mm/V157.5");
+    let summary = std::fs::read_to_string(interrupted.join("summary.toml")).unwrap();
+    std::fs::write(
+        interrupted.join("summary.toml"),
+        summary.replace("status = \"completed\"", "status = \"interrupted\""),
+    )
+    .unwrap();
+    let checkpoint = otm_var::io::checkpoint::path(&interrupted);
+    std::fs::create_dir_all(checkpoint.parent().unwrap()).unwrap();
+    std::fs::write(&checkpoint, [b"OTMVARCK".as_slice(), &1u32.to_le_bytes(), &[0u8; 12]].concat()).unwrap();
+    let fourth = otm()
+        .arg("sweep")
+        .arg(&case)
+        .args(["--level", "coarse", "--speeds", "150", "--jobs", "2", "--set", "run.end_time=2e-6", "--above-limits"])
+        .arg(&limits)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&fourth.stderr);
+    assert!(fourth.status.success(), "{log}");
+    let expected = format!(
+        "V157.5: interrupted, with a checkpoint of format 1 (this solver reads {}): run again",
+        otm_var::io::checkpoint::FORMAT
+    );
+    assert!(log.contains(&expected), "{log}");
+    assert_eq!(log.matches("not redone").count(), 3, "{log}");
+    let rerun: toml::Table = std::fs::read_to_string(interrupted.join("summary.toml")).unwrap().parse().unwrap();
+    assert_eq!(rerun["status"].as_str(), Some("completed"));
     // A limit file without the plate's thickness is refused by name.
     std::fs::write(&limits, "thickness_mm,ballistic_limit,not_perforating,perforating,runs\n1.6,240,235,245,8\n")
         .unwrap();

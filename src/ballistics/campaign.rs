@@ -294,8 +294,8 @@ enum RunState {
     /// Stopped by a signal with a checkpoint: resumed.
     Interrupted,
     /// Ended unsettled before what the spec now asks (a longer end time, or waiting for the
-    /// hole to stop changing): run again from the start, since no checkpoint is kept at the
-    /// end of a run.
+    /// hole to stop changing), or interrupted with a checkpoint this solver cannot read: run
+    /// again from the start, since no checkpoint is kept at the end of a run.
     Unsettled(String),
     /// Finished (its status).
     Done(String),
@@ -312,7 +312,19 @@ fn state_of(spec: &RunSpec) -> Result<RunState> {
     let t = read_summary(&path)?;
     let status = t.get("status").and_then(|s| s.as_str()).unwrap_or("unknown").to_string();
     if status == "interrupted" {
-        return Ok(RunState::Interrupted);
+        // A checkpoint another solver wrote (a campaign resumed after an upgrade) cannot be
+        // read: that run starts again.
+        let format = crate::io::checkpoint::format_of(&spec.directory);
+        if format == Some(crate::io::checkpoint::FORMAT) {
+            return Ok(RunState::Interrupted);
+        }
+        return Ok(RunState::Unsettled(match format {
+            Some(f) => format!(
+                "interrupted, with a checkpoint of format {f} (this solver reads {})",
+                crate::io::checkpoint::FORMAT
+            ),
+            None => "interrupted without a readable checkpoint".into(),
+        }));
     }
     let Some(b) = t.get("ballistics").and_then(|b| b.as_table()) else { return Ok(RunState::Done(status)) };
     if status.starts_with("failed") {

@@ -171,6 +171,15 @@ pub fn write(directory: &Path, checkpoint: &Checkpoint) -> Result<()> {
     write_atomic(&file, &bytes).with_context(|| format!("{}: cannot write the checkpoint", file.display()))
 }
 
+/// The layout version of an output directory's checkpoint, if it has one (read from its
+/// header alone): a campaign resumes only what this solver can read.
+pub fn format_of(directory: &Path) -> Option<u32> {
+    use std::io::Read;
+    let mut header = [0u8; 12];
+    std::fs::File::open(path(directory)).ok()?.read_exact(&mut header).ok()?;
+    (&header[..8] == MAGIC).then(|| u32::from_le_bytes(header[8..12].try_into().expect("4 bytes")))
+}
+
 /// Read the checkpoint of an output directory, refusing one that is not whole.
 pub fn read(directory: &Path) -> Result<Checkpoint> {
     let file = path(directory);
