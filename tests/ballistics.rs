@@ -276,15 +276,19 @@ fn coarse_models_perforate_at_400_alike_and_stop_at_60() {
 fn a_sweep_resumes_without_redoing_finished_runs() {
     let out = scratch("sweep");
     let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ballistics/quarter-0.8mm.toml");
-    let sweep = || {
+    // `otm-var sweep` of this plate at the coarse level with these extra arguments.
+    let sweep_with = |extra: &[&std::ffi::OsStr]| {
         otm()
             .arg("sweep")
             .arg(&case)
-            .args(["--level", "coarse", "--speeds", "150,300", "--jobs", "2", "--set", "run.end_time=1e-6", "--out"])
+            .args(["--level", "coarse", "--jobs", "2", "--out"])
             .arg(&out)
+            .args(extra)
             .output()
             .unwrap()
     };
+    let os = |s: &'static str| std::ffi::OsStr::new(s);
+    let sweep = || sweep_with(&[os("--speeds"), os("150,300"), os("--set"), os("run.end_time=1e-6")]);
     let first = sweep();
     assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
     let runs = [out.join("quarter-0.8mm/V150"), out.join("quarter-0.8mm/V300")];
@@ -309,15 +313,17 @@ fn a_sweep_resumes_without_redoing_finished_runs() {
     let limits = out.join("limits.csv");
     std::fs::write(&limits, "thickness_mm,ballistic_limit,not_perforating,perforating,runs\n0.8,142.5,140,145,8\n")
         .unwrap();
-    let third = otm()
-        .arg("sweep")
-        .arg(&case)
-        .args(["--level", "coarse", "--speeds", "150", "--jobs", "2", "--set", "run.end_time=2e-6", "--above-limits"])
-        .arg(&limits)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let longer_with_limits = || {
+        sweep_with(&[
+            os("--speeds"),
+            os("150"),
+            os("--set"),
+            os("run.end_time=2e-6"),
+            os("--above-limits"),
+            limits.as_os_str(),
+        ])
+    };
+    let third = longer_with_limits();
     assert!(third.status.success(), "{}", String::from_utf8_lossy(&third.stderr));
     let log = String::from_utf8_lossy(&third.stderr);
     assert!(log.contains("undecided at the end time at 1.0 us, and the end time is now 2.0 us: run again"), "{log}");
@@ -341,15 +347,7 @@ fn a_sweep_resumes_without_redoing_finished_runs() {
     let checkpoint = otm_var::io::checkpoint::path(&interrupted);
     std::fs::create_dir_all(checkpoint.parent().unwrap()).unwrap();
     std::fs::write(&checkpoint, [b"OTMVARCK".as_slice(), &1u32.to_le_bytes(), &[0u8; 12]].concat()).unwrap();
-    let fourth = otm()
-        .arg("sweep")
-        .arg(&case)
-        .args(["--level", "coarse", "--speeds", "150", "--jobs", "2", "--set", "run.end_time=2e-6", "--above-limits"])
-        .arg(&limits)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let fourth = longer_with_limits();
     let log = String::from_utf8_lossy(&fourth.stderr);
     assert!(fourth.status.success(), "{log}");
     let expected = format!(
@@ -363,15 +361,7 @@ fn a_sweep_resumes_without_redoing_finished_runs() {
     // A limit file without the plate's thickness is refused by name.
     std::fs::write(&limits, "thickness_mm,ballistic_limit,not_perforating,perforating,runs\n1.6,240,235,245,8\n")
         .unwrap();
-    let refused = otm()
-        .arg("sweep")
-        .arg(&case)
-        .args(["--level", "coarse", "--speeds", "150", "--above-limits"])
-        .arg(&limits)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let refused = sweep_with(&[os("--speeds"), os("150"), os("--above-limits"), limits.as_os_str()]);
     let stderr = String::from_utf8_lossy(&refused.stderr);
     assert!(
         !refused.status.success() && stderr.contains("limits.csv: no ballistic limit for the 0.8 mm plate"),
