@@ -142,6 +142,20 @@ if conv.exists():
                  "--set bodies.projectile.velocity=[0,0,-300]`\n")
     lines.append("```\n" + (out / "convergence" / "fit.txt").read_text().strip() + "\n```\n")
     lines.append(figure(out / "convergence" / "convergence.png", "convergence.png"))
+    lines.append("| level | material points | steps | v_r (m/s) | plug (mg) | gauge pin (mm^2) | open area (mm^2) | "
+                 "failed plate points | exit (us) | hole settled at (us) | wall (s) |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in csv.DictReader(conv.open()):
+        t = run_summary(out / "convergence" / r["level"])
+        if t is None or "ballistics" not in t:
+            continue
+        b = t["ballistics"]
+        lines.append(f"| {r['level']} | {t['material_points']} | {t['steps']} | {b['residual_velocity']:.2f} | "
+                     f"{b['plug_mass'] * 1e6:.1f} | {b['perforation_area'] * 1e6:.1f} | "
+                     f"{b.get('open_area', float('nan')) * 1e6:.1f} | {t['bodies']['plate']['failed_points']} | "
+                     f"{b.get('exit_time', float('nan')) * 1e6:.1f} | {b.get('hole_settle_time', float('nan')) * 1e6:.1f} | "
+                     f"{t['wall_time']:.0f} |")
+    lines.append("")
 
 if not conv.exists() and (out / "convergence").exists():
     done = [d for d in sorted((out / "convergence").iterdir()) if (d / "summary.toml").exists()
@@ -217,10 +231,10 @@ if scale.exists():
     for level, eps, d in sorted(rows, key=lambda r: (r[1] != 0.9, spacing[r[0]] * -1)):
         t = run_summary(d)
         if t is None or "ballistics" not in t:
-            lines.append(f"| {level} | {eps} | {eps / spacing[level]:.0f} | (not run) | | | | | | |")
+            lines.append(f"| {level} | {eps} | {eps / spacing[level]:g} | (not run) | | | | | | |")
             continue
         b = t["ballistics"]
-        lines.append(f"| {level} | {eps} | {eps / spacing[level]:.0f} | {b['residual_velocity']:.1f} | "
+        lines.append(f"| {level} | {eps} | {eps / spacing[level]:g} | {b['residual_velocity']:.1f} | "
                      f"{b['plug_mass'] * 1e6:.1f} | {b['perforation_area'] * 1e6:.1f} | "
                      f"{b.get('open_area', float('nan')) * 1e6:.1f} | {t['bodies']['plate']['failed_points']} | "
                      f"{t['steps']} | {t['wall_time']:.0f} |")
