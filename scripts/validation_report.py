@@ -81,8 +81,8 @@ sweep = out / "sweep" / "sweep.csv"
 if sweep.exists():
     lines.append("## Residual velocity and perforation area\n")
     lines.append("`otm-var sweep cases/ballistics/quarter-1.27mm.toml --level LEVEL --speeds 100:400:50 "
-                 "--thicknesses 0.8,1.0,1.27,1.6 --above-limits ballistic-limit.csv --jobs 2` (the grid and four speeds "
-                 "7.5-30 m/s above each bisected limit)\n")
+                 "--thicknesses 0.8,1.0,1.27,1.6 --above-limits ballistic-limit.csv --jobs 2` (the grid, four speeds "
+                 "7.5-30 m/s above each bisected limit and the bisection's fastest speed that did not perforate)\n")
     lines.append("| H (mm) | v_i (m/s) | v_r (m/s) | outcome | gauge pin (mm^2) | open area (mm^2) | plug (mg) | peak T (K) | "
                  "points | eroded by --keep-going | eroded unsupported | energy error | wall (s) | status |")
     lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")

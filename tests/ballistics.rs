@@ -309,7 +309,8 @@ fn a_sweep_resumes_without_redoing_finished_runs() {
     assert_eq!(stamps, again, "finished runs are not rewritten");
     assert_eq!(std::fs::read_to_string(out.join("sweep.csv")).unwrap(), csv, "the same table");
     // Undecided at 1 us, the run at 150 m/s is run again when the end time grows to 2 us; four
-    // speeds above a limit of 142.5 m/s join it (150 m/s once: 142.5 + 7.5).
+    // speeds above a limit of 142.5 m/s join it (150 m/s once: 142.5 + 7.5), and the fastest
+    // that did not perforate (140 m/s).
     let limits = out.join("limits.csv");
     std::fs::write(&limits, "thickness_mm,ballistic_limit,not_perforating,perforating,runs\n0.8,142.5,140,145,8\n")
         .unwrap();
@@ -329,7 +330,7 @@ fn a_sweep_resumes_without_redoing_finished_runs() {
     assert!(log.contains("undecided at the end time at 1.0 us, and the end time is now 2.0 us: run again"), "{log}");
     let table = otm_var::ballistics::campaign::read_records(&out.join("sweep.csv")).unwrap();
     let speeds: Vec<f64> = table.iter().map(|r| r.impact_speed).collect();
-    assert_eq!(speeds, [150.0, 157.5, 165.0, 172.5], "{speeds:?}");
+    assert_eq!(speeds, [140.0, 150.0, 157.5, 165.0, 172.5], "{speeds:?}");
     for r in &table {
         assert_eq!((r.outcome.as_str(), r.settled, r.usable()), ("undecided at the end time", false, false), "{r:?}");
         let summary: toml::Table =
@@ -355,7 +356,7 @@ fn a_sweep_resumes_without_redoing_finished_runs() {
         otm_var::io::checkpoint::FORMAT
     );
     assert!(log.contains(&expected), "{log}");
-    assert_eq!(log.matches("not redone").count(), 3, "{log}");
+    assert_eq!(log.matches("not redone").count(), 4, "{log}");
     let rerun: toml::Table = std::fs::read_to_string(interrupted.join("summary.toml")).unwrap().parse().unwrap();
     assert_eq!(rerun["status"].as_str(), Some("completed"));
     // A limit file without the plate's thickness is refused by name.

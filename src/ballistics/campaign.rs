@@ -423,22 +423,31 @@ pub fn read_records(path: &Path) -> Result<Vec<RunRecord>> {
 /// The speeds above a ballistic limit that `--above-limits` adds (m/s).
 pub const ABOVE_LIMIT: [f64; 4] = [7.5, 15.0, 22.5, 30.0];
 
-/// `(thickness_mm, ballistic_limit)` rows of a `ballistic-limit.csv`.
-pub fn read_limits(path: &Path) -> Result<Vec<(f64, f64)>> {
-    #[derive(serde::Deserialize)]
-    struct Row {
-        thickness_mm: f64,
-        ballistic_limit: f64,
-    }
+/// A row of a `ballistic-limit.csv`: the bisection's estimate and the fastest speed that did
+/// not perforate (m/s).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
+pub struct Limit {
+    pub thickness_mm: f64,
+    pub ballistic_limit: f64,
+    pub not_perforating: f64,
+}
+
+/// The rows of a `ballistic-limit.csv`.
+pub fn read_limits(path: &Path) -> Result<Vec<Limit>> {
     let mut r = csv::Reader::from_path(path).with_context(|| format!("{}: cannot read", path.display()))?;
     r.deserialize()
         .enumerate()
         .map(|(i, row)| {
-            let row: Row = row.with_context(|| format!("{}: row {}", path.display(), i + 2))?;
-            if !(row.ballistic_limit > 0.0 && row.ballistic_limit.is_finite()) {
-                bail!("{}: row {}: ballistic_limit must be positive and finite", path.display(), i + 2);
+            let row: Limit = row.with_context(|| format!("{}: row {}", path.display(), i + 2))?;
+            let positive = |v: f64| v > 0.0 && v.is_finite();
+            if !(positive(row.ballistic_limit) && positive(row.not_perforating)) {
+                bail!(
+                    "{}: row {}: ballistic_limit and not_perforating must be positive and finite",
+                    path.display(),
+                    i + 2
+                );
             }
-            Ok((row.thickness_mm, row.ballistic_limit))
+            Ok(row)
         })
         .collect()
 }

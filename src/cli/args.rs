@@ -216,8 +216,9 @@ pub struct SweepArgs {
     #[arg(long, value_delimiter = ',')]
     pub thicknesses: Vec<String>,
     /// Also run four speeds within 30 m/s above each thickness's ballistic limit (limit + 7.5,
-    /// 15, 22.5 and 30 m/s), the limits read from a `ballistic-limit.csv` of `otm-var
-    /// ballistic-limit`: the Recht-Ipson fit is steepest there.
+    /// 15, 22.5 and 30 m/s) and the fastest speed that did not perforate, read from a
+    /// `ballistic-limit.csv` of `otm-var ballistic-limit`: the Recht-Ipson curve is steepest
+    /// there, and the fit then has runs on both sides of the limit.
     #[arg(long, value_name = "CSV")]
     pub above_limits: Option<PathBuf>,
 }

@@ -97,11 +97,14 @@ pub fn sweep(args: &SweepArgs) -> Result<()> {
         let mut speeds = speeds.clone();
         if let (Some(limits), Some(path)) = (&limits, &args.above_limits) {
             let h = campaign::thickness_of(&case).unwrap_or(f64::NAN);
-            let Some((_, v_bl)) = limits.iter().find(|(t, _)| (t - h).abs() < 1e-9) else {
+            let Some(limit) = limits.iter().find(|l| (l.thickness_mm - h).abs() < 1e-9) else {
                 bail!("{}: no ballistic limit for the {h} mm plate ({})", path.display(), case.display());
             };
             // To 0.1 m/s, so that the directories' names stay short.
-            speeds.extend(campaign::ABOVE_LIMIT.iter().map(|dv| ((v_bl + dv) * 10.0).round() / 10.0));
+            speeds.extend(campaign::ABOVE_LIMIT.iter().map(|dv| ((limit.ballistic_limit + dv) * 10.0).round() / 10.0));
+            // The fastest speed that did not perforate, so that the fit has a run on each side
+            // of the limit (the grid's nearest can lie 50 m/s below it).
+            speeds.push(limit.not_perforating);
             speeds.sort_by(f64::total_cmp);
             speeds.dedup();
         }
