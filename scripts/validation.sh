@@ -52,4 +52,6 @@ done
 # The Taylor anvil.
 [ -f "$OUT/taylor/summary.toml" ] || $BIN run cases/taylor-anvil/ofhc-copper-190.toml --level "$LEVEL" --out "$OUT/taylor" --quiet
 $BIN plot "$OUT/taylor" > /dev/null
+# The fracture-scale study (eps fixed against eps = 3 spacings), its own script.
+sh scripts/fracture_scale.sh
 python3 scripts/validation_report.py "$OUT" docs/VALIDATION.md
