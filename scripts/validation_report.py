@@ -38,6 +38,11 @@ def hole_columns(r):
     return f"{float(r['perforation_area']) * 1e6:.1f} | {float(open_area) * 1e6:.1f}"
 
 
+def summary_hole(b):
+    """Gauge pin and open area (mm^2) from a summary's [ballistics] table."""
+    return f"{b['perforation_area'] * 1e6:.1f} | {b.get('open_area', float('nan')) * 1e6:.1f}"
+
+
 def figure(path, name):
     if path.exists():
         shutil.copy(path, figures / name)
@@ -151,8 +156,7 @@ if conv.exists():
             continue
         b = t["ballistics"]
         lines.append(f"| {r['level']} | {t['material_points']} | {t['steps']} | {b['residual_velocity']:.2f} | "
-                     f"{b['plug_mass'] * 1e6:.1f} | {b['perforation_area'] * 1e6:.1f} | "
-                     f"{b.get('open_area', float('nan')) * 1e6:.1f} | {t['bodies']['plate']['failed_points']} | "
+                     f"{b['plug_mass'] * 1e6:.1f} | {summary_hole(b)} | {t['bodies']['plate']['failed_points']} | "
                      f"{b.get('exit_time', float('nan')) * 1e6:.1f} | {b.get('hole_settle_time', float('nan')) * 1e6:.1f} | "
                      f"{t['wall_time']:.0f} |")
     lines.append("")
@@ -207,8 +211,7 @@ if pictures:
             continue
         b = t["ballistics"]
         lines.append(f"| {d.parent.name.removeprefix('quarter-').removesuffix('mm')} | {b['residual_velocity']:.1f} | "
-                     f"{b['perforation_area'] * 1e6:.1f} | {b.get('open_area', float('nan')) * 1e6:.1f} | "
-                     f"{b['plug_mass'] * 1e6:.1f} | {b.get('hole_settle_time', float('nan')) * 1e6:.1f} | "
+                     f"{summary_hole(b)} | {b['plug_mass'] * 1e6:.1f} | {b.get('hole_settle_time', float('nan')) * 1e6:.1f} | "
                      f"{b.get('exit_time', float('nan')) * 1e6:.1f} |")
     lines.append("")
     for d in pictures:
@@ -235,8 +238,7 @@ if scale.exists():
             continue
         b = t["ballistics"]
         lines.append(f"| {level} | {eps} | {eps / spacing[level]:g} | {b['residual_velocity']:.1f} | "
-                     f"{b['plug_mass'] * 1e6:.1f} | {b['perforation_area'] * 1e6:.1f} | "
-                     f"{b.get('open_area', float('nan')) * 1e6:.1f} | {t['bodies']['plate']['failed_points']} | "
+                     f"{b['plug_mass'] * 1e6:.1f} | {summary_hole(b)} | {t['bodies']['plate']['failed_points']} | "
                      f"{t['steps']} | {t['wall_time']:.0f} |")
     lines.append("")
     limit_3h = scale / "limit-eps-3h-coarse" / "ballistic-limit.csv"

@@ -66,12 +66,15 @@ impl Simulation {
             .zip(&p.reference_volume)
             .zip(&deformation)
             .for_each(|((v, v0), f)| *v = v0 * f.determinant());
-        // The largest is the same whatever the threads' split (max is exact).
-        self.largest_plastic_increment = (0..p.len())
-            .into_par_iter()
-            .filter(|&i| !p.failed[i])
-            .map(|i| updates[i].state.plastic_strain - p.internal[i].plastic_strain)
-            .reduce(|| 0.0, f64::max);
+        // Only `solver.max_plastic_increment` reads it; the largest is the same whatever the
+        // threads' split (max is exact).
+        if self.settings.max_plastic_increment.is_some() {
+            self.largest_plastic_increment = (0..p.len())
+                .into_par_iter()
+                .filter(|&i| !p.failed[i])
+                .map(|i| updates[i].state.plastic_strain - p.internal[i].plastic_strain)
+                .reduce(|| 0.0, f64::max);
+        }
         p.internal.par_iter_mut().zip(&updates).for_each(|(s, u)| *s = u.state);
         p.cauchy_stress.par_iter_mut().zip(&updates).zip(&p.failed).for_each(|((c, u), failed)| {
             *c = if *failed { Matrix3::zeros() } else { u.cauchy };

@@ -199,18 +199,13 @@ impl Drawing for AxialView<'_> {
                 })
                 .collect()
         };
-        chart
-            .draw_series(std::iter::once(PathElement::new(
-                circle(self.impact.projectile_radius),
-                BLACK.stroke_width(2),
-            )))
-            .map_err(e)?;
-        chart
-            .draw_series(std::iter::once(PathElement::new(
-                circle(self.impact.gauge_pin_radius),
-                MAGENTA.stroke_width(3),
-            )))
-            .map_err(e)?;
+        let outlines = [
+            (self.impact.projectile_radius, BLACK.stroke_width(2)),
+            (self.impact.gauge_pin_radius, MAGENTA.stroke_width(3)),
+        ];
+        for (radius, style) in outlines {
+            chart.draw_series(std::iter::once(PathElement::new(circle(radius), style))).map_err(e)?;
+        }
         Ok(())
     }
 }
