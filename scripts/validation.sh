@@ -3,13 +3,18 @@
 # otherwise), then write the tables and copy the figures. Runs already finished in out/validation
 # are not redone (every campaign command resumes), so this can be interrupted and restarted.
 #   sh scripts/validation.sh            # everything (about two hours on two cores)
-#   LEVEL=medium sh scripts/validation.sh
+#   LEVEL=medium sh scripts/validation.sh   # into out/validation-medium, docs/VALIDATION-medium.md
 # The campaign runs a copy of the binary, so that rebuilding during the campaign cannot mix
-# two versions of the solver in one table.
+# two versions of the solver in one table. Each level has its own output directory and report
+# (a campaign refuses a run directory that holds another level's run).
 set -eu
 cd "$(dirname "$0")/.."
 LEVEL=${LEVEL:-coarse}
-OUT=out/validation
+if [ "$LEVEL" = coarse ]; then
+  OUT=out/validation; REPORT=docs/VALIDATION.md
+else
+  OUT=out/validation-$LEVEL; REPORT=docs/VALIDATION-$LEVEL.md
+fi
 cargo build --release --quiet
 mkdir -p "$OUT"
 cp target/release/otm-var "$OUT/otm-var"
@@ -30,9 +35,6 @@ $BIN sweep cases/ballistics/quarter-1.27mm.toml --level "$LEVEL" --speeds 100:40
   --thicknesses 0.8,1.0,1.27,1.6 --above-limits "$OUT/ballistic-limit/ballistic-limit.csv" \
   --jobs 2 --keep-going --out "$OUT/sweep" --quiet
 $BIN fit recht-ipson "$OUT/sweep/sweep.csv" > "$OUT/sweep/fit.txt"
-# Convergence of the residual velocity at 300 m/s on the 1.27 mm plate.
-$BIN convergence cases/ballistics/quarter-1.27mm.toml --levels coarse,medium,fine \
-  --set "bodies.projectile.velocity=[0,0,-300]" --keep-going --out "$OUT/convergence" --quiet > "$OUT/convergence/fit.txt"
 # Sensitivity of the outcome to the fracture parameters (never tuned: a study, not a fit).
 # Gc x 6: the ratio of a thin sheet's essential work of fracture to its plane-strain J_IC
 # (63 against 10.6 kJ/m^2 for 1.8 mm Al 5754-H111 sheet: Abdellah et al., AIMS Materials
@@ -52,6 +54,20 @@ done
 # The Taylor anvil.
 [ -f "$OUT/taylor/summary.toml" ] || $BIN run cases/taylor-anvil/ofhc-copper-190.toml --level "$LEVEL" --out "$OUT/taylor" --quiet
 $BIN plot "$OUT/taylor" > /dev/null
-# The fracture-scale study (eps fixed against eps = 3 spacings), its own script.
-sh scripts/fracture_scale.sh
-python3 scripts/validation_report.py "$OUT" docs/VALIDATION.md
+# Convergence of the residual velocity at 300 m/s on the 1.27 mm plate (coarse campaign:
+# coarse, medium, fine; a finer campaign adds the paper level of about 5e4 points and the
+# 1.6 mm plate, last because the paper runs are the longest).
+if [ "$LEVEL" = coarse ]; then
+  $BIN convergence cases/ballistics/quarter-1.27mm.toml --levels coarse,medium,fine \
+    --set "bodies.projectile.velocity=[0,0,-300]" --keep-going --out "$OUT/convergence" --quiet > "$OUT/convergence/fit.txt"
+  # The fracture-scale study (eps fixed against eps = 3 spacings), its own script.
+  sh scripts/fracture_scale.sh
+else
+  for h in 1.27 1.6; do
+    dir=$OUT/convergence; [ "$h" = 1.27 ] || dir=$OUT/convergence-${h}mm
+    mkdir -p "$dir"
+    $BIN convergence "cases/ballistics/quarter-${h}mm.toml" --levels coarse,medium,fine,paper --jobs 2 \
+      --set "bodies.projectile.velocity=[0,0,-300]" --keep-going --out "$dir" --quiet > "$dir/fit.txt"
+  done
+fi
+python3 scripts/validation_report.py "$OUT" "$REPORT" "$LEVEL"

@@ -217,6 +217,7 @@ pub fn run(
         steps: sim.step - first_step,
     };
     let mut table = summary(sim, &result);
+    table.insert("run".into(), identity_table(&control.identity).into());
     if let Some(b) = &ballistics {
         table.insert("ballistics".into(), b.summary(sim).into());
     }
@@ -225,6 +226,23 @@ pub fn run(
     }
     writer.summary(&table)?;
     Ok(result)
+}
+
+/// The summary's `[run]` table: what was run (case, level, overrides, mode), so that a table
+/// of runs, or a campaign resuming into a directory, can tell runs of another level apart.
+fn identity_table(identity: &RunIdentity) -> toml::Table {
+    let mut t = toml::Table::new();
+    t.insert("case".into(), identity.case.display().to_string().into());
+    if let Some(level) = &identity.level {
+        t.insert("level".into(), level.clone().into());
+    }
+    let overrides = identity.overrides.iter().map(|o| toml::Value::from(o.clone())).collect();
+    t.insert("overrides".into(), toml::Value::Array(overrides));
+    if let Some(mode) = &identity.mode {
+        t.insert("mode".into(), mode.clone().into());
+    }
+    t.insert("keep_going".into(), identity.keep_going.into());
+    t
 }
 
 /// The first multiple of `interval` after `time` (beyond a relative 1e-9), in closed form: a

@@ -359,6 +359,22 @@ fn a_sweep_resumes_without_redoing_finished_runs() {
     assert_eq!(log.matches("not redone").count(), 4, "{log}");
     let rerun: toml::Table = std::fs::read_to_string(interrupted.join("summary.toml")).unwrap().parse().unwrap();
     assert_eq!(rerun["status"].as_str(), Some("completed"));
+    // A campaign at another level into the same directory is refused, naming both levels
+    // (it would otherwise reuse the coarse runs as if they were medium ones).
+    let other_level = otm()
+        .arg("sweep")
+        .arg(&case)
+        .args(["--level", "medium", "--speeds", "150", "--quiet", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&other_level.stderr);
+    assert!(
+        !other_level.status.success()
+            && stderr
+                .contains("holds a run at level coarse, and this campaign asks for level medium: choose another --out"),
+        "{stderr}"
+    );
     // A limit file without the plate's thickness is refused by name.
     std::fs::write(&limits, "thickness_mm,ballistic_limit,not_perforating,perforating,runs\n1.6,240,235,245,8\n")
         .unwrap();

@@ -8,6 +8,9 @@
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
+pub use super::run_state::RunSpec;
+use super::run_state::{finished, read_summary, state_of, status_of, RunState};
+
 pub use super::fits::{fit_convergence, fit_recht_ipson, recht_ipson};
 
 /// The measures of one finished ballistic run (a row of a sweep's CSV).
@@ -126,16 +129,6 @@ pub fn thickness_of(case: &Path) -> Option<f64> {
     let end = name.find("mm")?;
     let start = name[..end].rfind(|c: char| !(c.is_ascii_digit() || c == '.')).map(|i| i + 1).unwrap_or(0);
     name[start..end].parse().ok()
-}
-
-/// One run of a campaign: the case, level, overrides and where it writes.
-#[derive(Clone, Debug)]
-pub struct RunSpec {
-    pub case: PathBuf,
-    pub level: Option<String>,
-    pub overrides: Vec<String>,
-    pub impact_speed: f64,
-    pub directory: PathBuf,
 }
 
 impl RunSpec {
@@ -279,86 +272,6 @@ impl Launcher {
         }
         Ok(())
     }
-}
-
-fn read_summary(path: &Path) -> Result<toml::Table> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    text.parse::<toml::Table>().with_context(|| format!("{}: not a summary", path.display()))
-}
-
-/// Where a spec's run stands.
-#[derive(Clone, Debug, PartialEq)]
-enum RunState {
-    /// No summary: not run, or killed before it wrote one.
-    NotRun,
-    /// Stopped by a signal with a checkpoint: resumed.
-    Interrupted,
-    /// Ended unsettled before what the spec now asks (a longer end time, or waiting for the
-    /// hole to stop changing), or interrupted with a checkpoint this solver cannot read: run
-    /// again from the start, since no checkpoint is kept at the end of a run.
-    Unsettled(String),
-    /// Finished (its status).
-    Done(String),
-}
-
-/// Where a spec's run stands: a run that ended unsettled at an end time shorter than the
-/// spec's case now sets (or perforated without waiting for the hole that the case now waits
-/// for) is not done.
-fn state_of(spec: &RunSpec) -> Result<RunState> {
-    let path = spec.directory.join("summary.toml");
-    if !path.exists() {
-        return Ok(RunState::NotRun);
-    }
-    let t = read_summary(&path)?;
-    let status = t.get("status").and_then(|s| s.as_str()).unwrap_or("unknown").to_string();
-    if status == "interrupted" {
-        // A checkpoint another solver wrote (a campaign resumed after an upgrade) cannot be
-        // read: that run starts again.
-        let format = crate::io::checkpoint::format_of(&spec.directory);
-        if format == Some(crate::io::checkpoint::FORMAT) {
-            return Ok(RunState::Interrupted);
-        }
-        return Ok(RunState::Unsettled(match format {
-            Some(f) => format!(
-                "interrupted, with a checkpoint of format {f} (this solver reads {})",
-                crate::io::checkpoint::FORMAT
-            ),
-            None => "interrupted without a readable checkpoint".into(),
-        }));
-    }
-    let Some(b) = t.get("ballistics").and_then(|b| b.as_table()) else { return Ok(RunState::Done(status)) };
-    if status.starts_with("failed") {
-        return Ok(RunState::Done(status));
-    }
-    let overrides: Vec<crate::case::Override> = spec
-        .overrides
-        .iter()
-        .map(|o| crate::case::Override::parse(o).map_err(anyhow::Error::msg))
-        .collect::<Result<_>>()?;
-    let run = crate::case::LoadedCase::load(&spec.case, spec.level.as_deref(), &overrides)?.case.run;
-    let reached = t.get("final_time").and_then(|v| v.as_float()).unwrap_or(0.0);
-    let outcome = b.get("outcome").and_then(|v| v.as_str()).unwrap_or("");
-    let perforated = outcome == "perforated";
-    if !(perforated || outcome == "stopped") && reached < run.end_time * (1.0 - 1e-9) {
-        return Ok(RunState::Unsettled(format!(
-            "{outcome} at {:.1} us, and the end time is now {:.1} us",
-            reached * 1e6,
-            run.end_time * 1e6
-        )));
-    }
-    if perforated && run.hole_settle_limit > 0.0 && b.get("hole_settle_time").is_none() {
-        return Ok(RunState::Unsettled("perforated, but the hole was not watched until it stopped changing".into()));
-    }
-    Ok(RunState::Done(status))
-}
-
-/// Whether a spec's directory holds a finished run.
-fn finished(spec: &RunSpec) -> bool {
-    matches!(state_of(spec), Ok(RunState::Done(_)))
-}
-
-fn status_of(summary: &Path) -> Result<String> {
-    Ok(read_summary(summary)?.get("status").and_then(|s| s.as_str()).unwrap_or("unknown").to_string())
 }
 
 /// The record of a finished run from its summary.toml.

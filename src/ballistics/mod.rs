@@ -7,4 +7,5 @@ pub mod campaign;
 pub mod fits;
 pub mod hole;
 pub mod measures;
+pub mod run_state;
 pub mod slurm;
