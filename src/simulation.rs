@@ -124,6 +124,8 @@ pub struct Simulation {
     /// The largest equivalent plastic strain increment of an unfailed point in the last step
     /// (for `solver.max_plastic_increment`).
     pub largest_plastic_increment: f64,
+    /// The force on each rigid indenter (`constraints.indenters`) at the last step's end (N).
+    pub indenter_force: Vec<Vector3<f64>>,
 }
 
 impl Simulation {

@@ -92,6 +92,19 @@ fn bad_inputs() -> Vec<(String, &'static str)> {
             "key `boundary[0].wall`: rigid walls are explicit-only",
         ),
         (
+            format!("{BASE}\n[[indenters]]\nbody = \"block\"\ncenter = [0.0, 0.0, 0.02]\nradius = 0.01\n"),
+            "key `indenters[0].body`: an indenter needs the variational mode",
+        ),
+        (
+            format!("{BASE}\n[[indenters]]\nbody = \"plate\"\ncenter = [0.0, 0.0, 0.02]\nradius = 0.01\n"),
+            "key `indenters[0].body`: no body named `plate`",
+        ),
+        (
+            format!("{BASE}\n[[indenters]]\nbody = \"block\"\ncenter = [0.0, 0.0, 0.02]\nradius = -0.01\n")
+                .replace("output_interval = 1e-6", "output_interval = 1e-6\nmode = \"variational\""),
+            "key `indenters[0].radius`: must be positive",
+        ),
+        (
             BASE.replace("model = \"hencky\"", "model = \"j2-thermoviscoplastic\""),
             "t.toml:6: key `materials[0]`: model j2-thermoviscoplastic needs `yield_stress`",
         ),

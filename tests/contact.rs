@@ -305,3 +305,46 @@ fn the_first_contact_stress_is_the_impedance_match() {
     println!("peak contact stress {:.3} GPa, impedance match {:.3} GPa", peak / 1e9, expected / 1e9);
     assert!(peak >= 0.8 * expected, "peak {:.3} GPa against {:.3} GPa", peak / 1e9, expected / 1e9);
 }
+
+/// A rigid sphere (R = 3.97 mm) pressed quasi-statically into an elastic aluminium block
+/// (cases/verification/hertz-indentation.toml, coarse level: 0.5 mm spacing, 972 points) to
+/// d = 0.25 mm in steps of 25 um. Against Hertz, `F = 4/3 E* sqrt(R) d^(3/2)`: the force
+/// grows as `d^p` with `p` within 0.15 of 3/2 between 0.1 and 0.25 mm (measured 1.41), and
+/// lies within 35% of Hertz's at 0.25 mm (measured +30.7%: the contact radius spans under two
+/// spacings at this level; the fine level is in the closing note of #20). In equilibrium the
+/// held base pushes back with the indenter's force (1e-6 relative, or 1 uN before touch), and the indenter's work
+/// is the block's stored energy (1e-3 relative, measured 6e-5).
+#[test]
+fn a_rigid_sphere_pressed_into_a_block_follows_hertz() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/verification/hertz-indentation.toml");
+    let loaded = LoadedCase::load(&path, Some("coarse"), &[]).unwrap();
+    let mut sim = Simulation::new(&loaded).unwrap();
+    let (e, nu, r): (f64, f64, f64) = (69e9, 0.33, 3.96875e-3);
+    let hertz = |d: f64| 4.0 / 3.0 * e / (1.0 - nu * nu) * r.sqrt() * d.powf(1.5);
+    let mut curve = Vec::new();
+    while sim.time < loaded.case.run.end_time * (1.0 - 1e-9) {
+        sim.advance().unwrap();
+        // Four quarters; the indenter moves at 1 m/s from touch.
+        curve.push((sim.time, 4.0 * sim.indenter_force[0].z));
+        let base = sim.boundary_reactions()[0].z;
+        assert!(
+            (base - sim.indenter_force[0].z).abs() <= 1e-6 * sim.indenter_force[0].z.abs().max(1.0),
+            "t = {:.1} us: base reaction {base} N against the indenter's {} N",
+            sim.time * 1e6,
+            sim.indenter_force[0].z
+        );
+    }
+    let at = |d: f64| curve.iter().min_by(|a, b| (a.0 - d).abs().total_cmp(&(b.0 - d).abs())).copied().unwrap();
+    let ((d1, f1), (d2, f2)) = (at(0.1e-3), at(0.25e-3));
+    let exponent = (f2 / f1).ln() / (d2 / d1).ln();
+    assert!((exponent - 1.5).abs() < 0.15, "F ~ d^{exponent:.3} ({curve:?})");
+    let error = f2 / hertz(d2) - 1.0;
+    assert!(error.abs() < 0.35, "F({:.0} um) = {f2:.0} N, Hertz {:.0} N ({:+.1}%)", d2 * 1e6, hertz(d2), 100.0 * error);
+    let d = sim.diagnostics();
+    assert!(
+        (d.internal_energy - d.external_work).abs() < 1e-3 * d.internal_energy,
+        "stored {} J, indenter's work {} J",
+        d.internal_energy,
+        d.external_work
+    );
+}

@@ -122,6 +122,7 @@ impl TangentPattern {
         reference_volume: &[f64],
         material_tangent: &[Tangent],
         mass_over_h: &[f64],
+        point_stiffness: &[Matrix3<f64>],
         c: f64,
         fixed: &[bool],
     ) -> Vec<f64> {
@@ -151,6 +152,8 @@ impl TangentPattern {
                             }
                         }
                         let v0 = reference_volume[p];
+                        // A penalty at the point (a rigid indenter's): N_a N_b K_p.
+                        let penalty = point_stiffness.get(p).filter(|k| k.iter().any(|v| *v != 0.0));
                         for k2 in h.pairs(p) {
                             let a = h.pair_node[k2] as usize;
                             if a > b {
@@ -166,6 +169,9 @@ impl TangentPattern {
                                     }
                                     block[(i, j)] += v0 * s;
                                 }
+                            }
+                            if let Some(kp) = penalty {
+                                *block += kp * (shape.value[k] * shape.value[k2]);
                             }
                         }
                     }
@@ -258,6 +264,9 @@ pub struct MatrixFreeTangent<'a> {
     pub reference_volume: &'a [f64],
     pub material_tangent: &'a [Tangent],
     pub mass_over_h: &'a [f64],
+    /// Stiffness `K_p` of a penalty at each material point (the rigid indenters'), added to
+    /// `K` as `sum_p N_a N_b K_p`; empty for none.
+    pub point_stiffness: &'a [Matrix3<f64>],
     pub c: f64,
     pub fixed: &'a [bool],
 }
@@ -282,7 +291,14 @@ impl MatrixFreeTangent<'_> {
             })
             .collect();
         // internal_force is -sum_p T_p grad N_a: minus K d.
-        let minus_kd = self.shape.internal_force(&stress, n);
+        let mut minus_kd = self.shape.internal_force(&stress, n);
+        if !self.point_stiffness.is_empty() {
+            let at_points = self.shape.interpolate(&free);
+            let penalty: Vec<Vector3<f64>> = at_points.iter().zip(self.point_stiffness).map(|(x, k)| k * x).collect();
+            for (f, g) in minus_kd.iter_mut().zip(self.shape.gather_vector(&penalty, n)) {
+                *f -= g;
+            }
+        }
         (0..3 * n)
             .into_par_iter()
             .map(|d| {
@@ -311,7 +327,7 @@ impl MatrixFreeTangent<'_> {
                     }
                 }
                 s * self.reference_volume[p]
-            })
+            }) + self.point_stiffness.get(p).map_or_else(Matrix3::zeros, |kp| kp * shape.value[k].powi(2))
         });
         blocks
             .par_iter()

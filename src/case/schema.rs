@@ -354,6 +354,30 @@ pub struct BoundaryCard {
     pub velocity: Option<[f64; 3]>,
 }
 
+/// A rigid, frictionless sphere moving at a prescribed velocity and pressed into one body's
+/// nodes by a penalty (**ours**, beyond CASE_FORMAT): the indenter of a quasi-static
+/// indentation. Variational mode only.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct IndenterCard {
+    /// The body it presses on (the others pass through it).
+    pub body: String,
+    /// Its centre at t = 0 (m).
+    pub center: [f64; 3],
+    pub radius: f64,
+    /// Its prescribed velocity (m/s).
+    #[serde(default)]
+    pub velocity: [f64; 3],
+    /// The penalty stiffness of a node inside it, in units of `E h` (the body's Young's
+    /// modulus times its finest spacing, about a surface node's own stiffness).
+    #[serde(default = "default_indenter_penalty")]
+    pub penalty: f64,
+}
+
+fn default_indenter_penalty() -> f64 {
+    100.0
+}
+
 #[derive(Clone, Debug, Default, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ContactSection {
@@ -443,6 +467,8 @@ pub struct Case {
     pub boundary: Vec<BoundaryCard>,
     #[serde(default)]
     pub contact: ContactSection,
+    #[serde(default)]
+    pub indenters: Vec<IndenterCard>,
     #[serde(default)]
     pub fracture: FractureSection,
     #[serde(default)]

@@ -329,11 +329,36 @@ impl Case {
                 positive(key(&["fracture", "critical_energy_release_rate"]), *gc)?;
             }
         }
+        self.validate_indenters()?;
         for f in &self.output.fields {
             if !OUTPUT_FIELDS.contains(&f.as_str()) {
                 return Err((
                     key(&["output", "fields"]),
                     format!("unknown field `{f}` (known: {})", OUTPUT_FIELDS.join(", ")),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The rigid indenters: a body to press on, a positive radius and penalty, finite motion,
+    /// and the variational mode (the penalty's stiffness would set the explicit step).
+    fn validate_indenters(&self) -> Result<(), Invalid> {
+        for (i, ind) in self.indenters.iter().enumerate() {
+            if !self.bodies.iter().any(|b| b.name == ind.body) {
+                return Err((at("indenters", i, "body"), format!("no body named `{}`", ind.body)));
+            }
+            positive(at("indenters", i, "radius"), ind.radius)?;
+            positive(at("indenters", i, "penalty"), ind.penalty)?;
+            for (field, v) in [("center", ind.center), ("velocity", ind.velocity)] {
+                if !v.iter().all(|c| c.is_finite()) {
+                    return Err((at("indenters", i, field), format!("must be finite, got {v:?}")));
+                }
+            }
+            if self.run.mode != Mode::Variational || self.run.mode_after_exit.is_some() {
+                return Err((
+                    at("indenters", i, "body"),
+                    "an indenter needs the variational mode (its penalty's stiffness would set the explicit step): use --mode variational".into(),
                 ));
             }
         }

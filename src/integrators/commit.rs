@@ -41,7 +41,9 @@ impl Simulation {
             wall_work,
             mass_scaling_energy,
             discrete_energy,
+            indenter_force,
         } = kernel;
+        self.indenter_force = indenter_force;
         self.external_work += external_work;
         self.energy_accounts.wall_work += wall_work;
         self.energy_accounts.mass_scaling += mass_scaling_energy;

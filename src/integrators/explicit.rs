@@ -100,6 +100,7 @@ impl Simulation {
             wall_work,
             mass_scaling_energy,
             discrete_energy,
+            indenter_force: Vec::new(),
         })
     }
 }

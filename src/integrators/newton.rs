@@ -16,6 +16,7 @@ use crate::action::tangent::{LinearSolve, MatrixFreeTangent, TangentPattern};
 use crate::case::LinearSolver;
 use crate::diagnostics::{Stage, StageClock};
 use crate::physics::boundary::Constraint;
+use crate::physics::indenter::{self, IndenterContact};
 use crate::simulation::Simulation;
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -47,6 +48,13 @@ pub fn next_forcing(previous: f64, residual_ratio: f64) -> f64 {
 /// against 1e-10 at 49.8 us, and no cut of the step got it lower).
 pub const STAGNATION_FACTOR: f64 = 100.0;
 
+/// The round-off of the nodal forces, in units of `sqrt(N) max_p m_p c_p^2 / h_p` (the force
+/// of a unit strain on a material point's cell, `E h^2`): a residual below it is the
+/// stresses' round-off at `F = I` (about `1e-14 E` each), not a load. A quasi-static step of a
+/// body that nothing loads yet (an indenter before it touches) has only that residual, which
+/// its own force scale, made of the same round-off, cannot call small.
+const ROUND_OFF_FORCE: f64 = 1e-13;
+
 fn stagnated(history: &[f64], tolerance: f64) -> bool {
     let n = history.len();
     n >= 3 && history[n - 1] <= STAGNATION_FACTOR * tolerance && history[n - 1] > 0.5 * history[n - 3]
@@ -72,6 +80,11 @@ struct NewtonSetup {
     momentum: Vec<Vector3<f64>>,
     external: Vec<Vector3<f64>>,
     mass_over_h: Vec<f64>,
+    /// The indenters' time in the step's equations, `t_k + alpha h`.
+    indenter_time: f64,
+    /// The indenters' nodal forces at the start of the step (the trapezoidal rule of a
+    /// quasi-static step's contact work).
+    indenter_force_before: Vec<Vector3<f64>>,
 }
 
 impl NewtonSetup {
@@ -96,6 +109,8 @@ struct Evaluation {
     functional: f64,
     /// `sum_p V_p0 (W_p + D_p)` at `x_alpha`: stored and (step's) dissipated energy.
     material_energy: f64,
+    /// The indenters' penalty at `x_alpha` (its forces are in `force`).
+    indenters: Option<IndenterContact>,
 }
 
 impl Simulation {
@@ -137,6 +152,8 @@ impl Simulation {
         }
         let (v, m) = (&self.nodes.velocity, &self.nodes.mass);
         let inertial = if inertia { 1.0 } else { 0.0 };
+        let indenter_force_before =
+            self.indenter_contact(&self.points.position, self.time).unwrap_or_default().nodal_force;
         Ok(NewtonSetup {
             h,
             alpha,
@@ -145,7 +162,29 @@ impl Simulation {
             momentum: v.iter().zip(m).map(|(v, m)| v * (*m * inertial)).collect(),
             external: self.external_forces(),
             mass_over_h: m.iter().map(|m| m * inertial / h).collect(),
+            indenter_time: self.time + alpha * h,
+            indenter_force_before,
         })
+    }
+
+    /// The rigid indenters' penalty on the material points at `point_position` at `time`,
+    /// with its nodal forces gathered; `None` without indenters.
+    fn indenter_contact(&self, point_position: &[Vector3<f64>], time: f64) -> Option<IndenterContact> {
+        let p = &self.points;
+        let mut c = indenter::contact(&self.constraints.indenters, point_position, &p.spacing, &p.failed, time)?;
+        c.nodal_force = self.shape.gather_vector(&c.point_force, self.nodes.len());
+        Some(c)
+    }
+
+    /// `sqrt(N) max_p m_p c_p^2 / h_p` over the unfailed material points: the scale of the
+    /// nodal forces' round-off ([`ROUND_OFF_FORCE`]).
+    fn unit_strain_force(&self) -> f64 {
+        let p = &self.points;
+        let largest = (0..p.len())
+            .filter(|&i| !p.failed[i])
+            .map(|i| p.mass[i] * p.wave_speed[i].powi(2) / p.spacing[i].min())
+            .fold(0.0, f64::max);
+        (p.len() as f64).sqrt() * largest
     }
 
     /// The predictor `y = x_k + h v_k` (admissible: `v_k` is).
@@ -157,7 +196,7 @@ impl Simulation {
         let NewtonSetup { h, alpha, inertia, ref fixed, ref momentum, ref external, .. } = *setup;
         let (x, m, n) = (&self.nodes.position, &self.nodes.mass, self.nodes.len());
         let x_alpha: Vec<Vector3<f64>> = (0..n).into_par_iter().map(|a| x[a] * (1.0 - alpha) + y[a] * alpha).collect();
-        let (_, deformation) = self.step_mapping(&x_alpha);
+        let (point_position, deformation) = self.step_mapping(&x_alpha);
         let p = &self.points;
         let results: Vec<Result<(Update, Tangent), NewtonFailure>> = (0..p.len())
             .into_par_iter()
@@ -174,7 +213,11 @@ impl Simulation {
             .collect();
         let (updates, tangents): (Vec<Update>, Vec<Tangent>) =
             results.into_iter().collect::<Result<Vec<_>, _>>()?.into_iter().unzip();
-        let (_, force) = self.forces_of(&updates, external);
+        let (_, mut force) = self.forces_of(&updates, external);
+        let indenters = self.indenter_contact(&point_position, setup.indenter_time);
+        if let Some(c) = &indenters {
+            force.iter_mut().zip(&c.nodal_force).for_each(|(f, c)| *f += c);
+        }
         let mut residual: Vec<Vector3<f64>> = if inertia {
             (0..n)
                 .into_par_iter()
@@ -189,7 +232,8 @@ impl Simulation {
             }
         }
         let material_energy = self.material_energy(&updates);
-        let energy = material_energy - deterministic_sum(n, |a| external[a].dot(&x_alpha[a]));
+        let energy = material_energy - deterministic_sum(n, |a| external[a].dot(&x_alpha[a]))
+            + indenters.as_ref().map_or(0.0, |c| c.energy);
         // A quasi-static step minimises the potential energy itself.
         let functional = if inertia {
             deterministic_sum(n, |a| 0.5 * m[a] * (y[a] - x[a]).norm_squared() / h - momentum[a].dot(&(y[a] - x[a])))
@@ -197,7 +241,7 @@ impl Simulation {
         } else {
             energy
         };
-        Ok(Evaluation { updates, tangents, force, residual, functional, material_energy })
+        Ok(Evaluation { updates, tangents, force, residual, functional, material_energy, indenters })
     }
 
     /// The tangent at an evaluation as an operator (conjugate gradients').
@@ -208,6 +252,7 @@ impl Simulation {
             reference_volume: &self.points.reference_volume,
             material_tangent: &e.tangents,
             mass_over_h: &setup.mass_over_h,
+            point_stiffness: e.indenters.as_ref().map_or(&[], |c| &c.point_stiffness),
             c: setup.stiffness_factor(),
             fixed: &setup.fixed,
         }
@@ -221,6 +266,7 @@ impl Simulation {
             &self.points.reference_volume,
             &e.tangents,
             &setup.mass_over_h,
+            e.indenters.as_ref().map_or(&[], |c| &c.point_stiffness),
             setup.stiffness_factor(),
             &setup.fixed,
         )
@@ -347,10 +393,12 @@ impl Simulation {
             + f64::MIN_POSITIVE;
         let norm = |r: &[Vector3<f64>]| deterministic_sum(n, |a| r[a].norm_squared()).sqrt();
         let tolerance = self.settings.newton_tolerance;
+        let round_off = impulse_time * ROUND_OFF_FORCE * self.unit_strain_force();
         let mut history = vec![norm(&current.residual) / scale];
         let mut forcing = FORCING_MAX;
         loop {
-            if *history.last().unwrap() <= tolerance || stagnated(&history, tolerance) {
+            let done = *history.last().unwrap() <= tolerance || stagnated(&history, tolerance);
+            if done || norm(&current.residual) <= round_off {
                 break;
             }
             if history.len() > self.settings.max_newton_iterations {
@@ -451,7 +499,12 @@ impl Simulation {
             .collect::<Result<_, NewtonFailure>>()?;
         let kept_going = Vec::new();
         let NewtonSetup { external, .. } = setup;
-        let (first_piola, force) = self.forces_of(&updates, &external);
+        let (first_piola, mut force) = self.forces_of(&updates, &external);
+        // The indenters' penalty at the end of the step belongs to its total nodal force.
+        let end_contact = self.indenter_contact(&point_position, self.time + h);
+        if let Some(c) = &end_contact {
+            force.iter_mut().zip(&c.nodal_force).for_each(|(f, c)| *f += c);
+        }
         let external_work = deterministic_sum(n, |a| external[a].dot(&(y[a] - x[a])));
         // E_k = |y - x_k|^2_M / (2 h^2) + U(x_alpha), the external work counted to x_alpha.
         let kinetic = match setup.inertia {
@@ -459,7 +512,18 @@ impl Simulation {
             false => 0.0,
         };
         let discrete_energy = kinetic + self.potential_offset() + current.material_energy - alpha * external_work;
-        let external_work = external_work + reaction_work;
+        // The indenters' work on the nodes: at x_alpha as the external forces' (the midpoint
+        // of a dynamic step), by the trapezoidal rule over a quasi-static one.
+        let indenter_work = current.indenters.as_ref().map_or(0.0, |c| {
+            deterministic_sum(n, |a| {
+                let f = match setup.inertia {
+                    true => c.nodal_force[a],
+                    false => (c.nodal_force[a] + setup.indenter_force_before[a]) * 0.5,
+                };
+                f.dot(&(y[a] - x[a]))
+            })
+        });
+        let external_work = external_work + reaction_work + indenter_work;
         let newton_iterations = history.len() - 1;
         self.newton_residuals = history;
         clock.book(Stage::Constitutive);
@@ -479,6 +543,7 @@ impl Simulation {
             wall_work: 0.0,
             mass_scaling_energy: 0.0,
             discrete_energy,
+            indenter_force: end_contact.map(|c| c.on_indenters).unwrap_or_default(),
         })
     }
 }

@@ -197,6 +197,7 @@ impl Simulation {
             energy_target: None,
             energy_root_failures: 0,
             largest_plastic_increment: 0.0,
+            indenter_force: Vec::new(),
         };
         sim.shape = sim.build_shape_functions()?;
         sim.nodes.mass = sim.shape.gather_scalar(&sim.points.mass, n_nodes);

@@ -33,6 +33,8 @@ pub struct StepKernel {
     /// The step's discrete energy `E_k = |x_{k+1} - x_k|^2_M / (2 h^2) + U_q` (METHOD.md
     /// section 4), `U` = stored + dissipated energy - external work.
     pub discrete_energy: f64,
+    /// The force on each rigid indenter at the end of the step (N).
+    pub indenter_force: Vec<nalgebra::Vector3<f64>>,
 }
 
 impl Simulation {

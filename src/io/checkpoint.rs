@@ -21,8 +21,9 @@ use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// Layout version of `state.bin`.
-pub const FORMAT: u32 = 14;
+/// Layout version of `state.bin`, and of the tables a resumed run appends to (15: history.csv
+/// gained the indenter's force columns).
+pub const FORMAT: u32 = 15;
 /// The checkpoint directory inside a run's output directory.
 pub const DIRECTORY: &str = "checkpoint";
 const FILE: &str = "state.bin";

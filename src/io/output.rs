@@ -12,7 +12,7 @@ use nalgebra::Vector3;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-pub const HISTORY_HEADER: &str = "step,time,dt,kinetic_energy,internal_energy,dissipated_energy,external_work,total_energy,momentum_x,momentum_y,momentum_z,angular_momentum_x,angular_momentum_y,angular_momentum_z,newton_iterations,energy_defect,limiting_point,lme_iterations,projection_iterations,failures,contact_fallbacks,mass_scaled_nodes,discrete_energy,plastic_work,erosion_energy,heating_energy,contact_energy,transfer_energy,mass_scaling_energy,wall_work,linear_iterations";
+pub const HISTORY_HEADER: &str = "step,time,dt,kinetic_energy,internal_energy,dissipated_energy,external_work,total_energy,momentum_x,momentum_y,momentum_z,angular_momentum_x,angular_momentum_y,angular_momentum_z,newton_iterations,energy_defect,limiting_point,lme_iterations,projection_iterations,failures,contact_fallbacks,mass_scaled_nodes,discrete_energy,plastic_work,erosion_energy,heating_energy,contact_energy,transfer_energy,mass_scaling_energy,wall_work,linear_iterations,indenter_force_x,indenter_force_y,indenter_force_z";
 pub const BODIES_HEADER: &str =
     "time,body,mass,com_x,com_y,com_z,velocity_x,velocity_y,velocity_z,failed_points,reaction_x,reaction_y,reaction_z";
 
@@ -117,9 +117,11 @@ impl OutputWriter {
     /// Append the history row of the current state.
     pub fn history_row(&mut self, sim: &Simulation, d: &Diagnostics, report: &StepReport) {
         self.history_rows += 1;
+        // The force on the rigid indenters (all of them: a case has one).
+        let indenters: nalgebra::Vector3<f64> = sim.indenter_force.iter().sum();
         let _ = writeln!(
             self.history,
-            "{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{},{:.17e},{},{},{},{},{},{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{}",
+            "{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{},{:.17e},{},{},{},{},{},{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{},{:.17e},{:.17e},{:.17e}",
             sim.step,
             sim.time,
             report.dt,
@@ -151,6 +153,9 @@ impl OutputWriter {
             d.accounts.mass_scaling,
             d.accounts.wall_work,
             report.linear_iterations,
+            indenters.x,
+            indenters.y,
+            indenters.z,
         );
     }
 

@@ -34,6 +34,7 @@ pub struct Constraints {
     pub node: Vec<u32>,
     pub constraint: Vec<Constraint>,
     pub walls: Vec<RigidWall>,
+    pub indenters: Vec<super::indenter::Indenter>,
 }
 
 impl Constraints {
@@ -97,6 +98,18 @@ impl Constraints {
                     format!("selects no node of body `{}` (tolerance {tolerance:.3e} m)", bc.body),
                 ));
             }
+        }
+        for card in &loaded.case.indenters {
+            let body = d.bodies.iter().find(|b| b.name == card.body).expect("validated");
+            let body_card = loaded.case.bodies.iter().find(|b| b.name == card.body).expect("validated");
+            let material = loaded.case.materials.iter().find(|m| m.name == body_card.material).expect("validated");
+            c.indenters.push(super::indenter::Indenter {
+                center: Vector3::from(card.center),
+                velocity: Vector3::from(card.velocity),
+                radius: card.radius,
+                stiffness: card.penalty * material.youngs_modulus * body_card.spacing,
+                points: body.points.clone(),
+            });
         }
         Ok(c)
     }
