@@ -131,30 +131,6 @@ pub fn thickness_of(case: &Path) -> Option<f64> {
     name[start..end].parse().ok()
 }
 
-impl RunSpec {
-    /// As a task of a Slurm round.
-    pub fn task(&self) -> super::slurm::TaskRun {
-        super::slurm::TaskRun {
-            case: self.case.clone(),
-            level: self.level.clone(),
-            overrides: self.overrides.clone(),
-            impact_speed: self.impact_speed,
-            directory: self.directory.clone(),
-        }
-    }
-
-    /// The run of a Slurm task.
-    pub fn of_task(t: &super::slurm::TaskRun) -> Self {
-        Self {
-            case: t.case.clone(),
-            level: t.level.clone(),
-            overrides: t.overrides.clone(),
-            impact_speed: t.impact_speed,
-            directory: t.directory.clone(),
-        }
-    }
-}
-
 /// Options shared by the campaign commands.
 #[derive(Clone, Debug)]
 pub struct Launcher {
@@ -213,7 +189,7 @@ impl Launcher {
                 program: self.program.clone(),
                 threads: self.threads_per_job,
                 keep_going: self.keep_going,
-                runs: unfinished.iter().map(|s| s.task()).collect(),
+                runs: unfinished.iter().map(|s| (*s).clone()).collect(),
             };
             run_round(slurm, round)?;
             check_round(&slurm.campaign, &specs.iter().map(|s| s.directory.clone()).collect::<Vec<_>>())?;

@@ -5,8 +5,9 @@
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
-/// One run of a campaign: the case, level, overrides and where it writes.
-#[derive(Clone, Debug)]
+/// One run of a campaign: the case, level, overrides and where it writes (also a Slurm
+/// round's task, as written into its round file).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct RunSpec {
     pub case: PathBuf,
     pub level: Option<String>,

@@ -40,15 +40,8 @@ pub struct Round {
     pub runs: Vec<TaskRun>,
 }
 
-/// One task of a round.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct TaskRun {
-    pub case: PathBuf,
-    pub level: Option<String>,
-    pub overrides: Vec<String>,
-    pub impact_speed: f64,
-    pub directory: PathBuf,
-}
+/// One task of a round: a campaign's run.
+pub use super::run_state::RunSpec as TaskRun;
 
 /// A round submitted and left running (`--detach`): not an error, the command's result.
 #[derive(Debug, thiserror::Error)]

@@ -587,5 +587,5 @@ pub fn task(round: &Path, index: usize) -> Result<()> {
         quiet: false,
         slurm: None,
     };
-    launcher.run_one(&RunSpec::of_task(run))
+    launcher.run_one(run)
 }

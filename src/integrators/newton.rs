@@ -152,8 +152,11 @@ impl Simulation {
         }
         let (v, m) = (&self.nodes.velocity, &self.nodes.mass);
         let inertial = if inertia { 1.0 } else { 0.0 };
-        let indenter_force_before =
-            self.indenter_contact(&self.points.position, self.time).unwrap_or_default().nodal_force;
+        // Only a quasi-static step's trapezoidal contact work reads the forces at its start.
+        let indenter_force_before = match inertia {
+            true => Vec::new(),
+            false => self.indenter_contact(&self.points.position, self.time).unwrap_or_default().nodal_force,
+        };
         Ok(NewtonSetup {
             h,
             alpha,
