@@ -86,8 +86,11 @@ pub struct EnergyAccounts {
     /// `sum_a [sum_b |P_ab|^2 / (2 M_ab) - |P_a|^2 / (2 m_a)]` (`M_ab`, `P_ab`: mass and momentum
     /// body `b` gives node `a`): the perfectly inelastic impact of the bodies' velocities there.
     pub contact: f64,
-    /// Every other change of nodal kinetic energy by the velocity transfers (reconnections):
-    /// `K_before - K_after - contact`.
+    /// The reconnections' other loss. With inertia, the change of nodal kinetic energy by the
+    /// velocity transfers, `K_before - K_after - contact`. In quasi-static steps, the work
+    /// `f_k / 2 . (y - x_k)` on the free components of the out-of-balance force `f_k` a
+    /// reconnection left, which the next step's equilibration releases (the trapezoidal rule;
+    /// zero to Newton's tolerance on unchanged functions) **(ours)**.
     pub transfer: f64,
     /// Thermal coupling: the stored energy the steps' heating removed at fixed deformation,
     /// `-sum_p V_p0 [W(F_{k+1}, T_{k+1}) - W(F_{k+1}, T_k)]` (thermal softening of the moduli;

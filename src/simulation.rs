@@ -150,6 +150,8 @@ impl Simulation {
     pub fn diagnostics(&self) -> Diagnostics {
         let points = &self.points;
         let (kinetic_energy, momentum, angular_momentum) = self.nodal_kinetics();
+        // Quasi-static steps have no inertia: their nodal velocities are displacement rates.
+        let kinetic_energy = if self.settings.inertia { kinetic_energy } else { 0.0 };
         let plastic_work =
             deterministic_sum(points.len(), |p| points.reference_volume[p] * points.dissipated_energy[p]);
         let erosion_energy = deterministic_sum(points.len(), |p| points.reference_volume[p] * points.eroded_energy[p]);

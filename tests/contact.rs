@@ -392,3 +392,32 @@ fn a_quasi_static_plate_is_as_stiff_reconnected_as_on_its_reference_functions() 
     }
     assert!(nodes <= points + 10e-6, "a node moved {:.1} um, the farthest point {:.1} um", nodes * 1e6, points * 1e6);
 }
+
+/// The Hertz block of `a_rigid_sphere_pressed_into_a_block_follows_hertz` reconnected every
+/// step, to 175 um: each reconnection under the concentrated load leaves an out-of-balance
+/// force that the next quasi-static step releases (no inertia turns it into motion). Its
+/// work, booked as the reconnections' loss, is what the stored energy falls short of the
+/// indenter's work (8% here; measured 0.0254 of 0.328 J), and with it booked nothing is left
+/// unbooked (1e-3 of the work; measured 8e-5). Before it was booked the balance missed it, and
+/// the transfer booked the displacement rates' "kinetic energy" (0.80 J) as a loss.
+#[test]
+fn a_quasi_static_reconnection_books_what_its_equilibration_releases() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/verification/hertz-indentation.toml");
+    let overrides: Vec<Override> =
+        ["run.end_time=175e-6", "solver.reconnect_every=1"].iter().map(|o| Override::parse(o).unwrap()).collect();
+    let loaded = LoadedCase::load(&path, Some("coarse"), &overrides).unwrap();
+    let mut sim = Simulation::new(&loaded).unwrap();
+    while sim.time < loaded.case.run.end_time * (1.0 - 1e-9) {
+        sim.advance().unwrap();
+    }
+    let d = sim.diagnostics();
+    let (work, stored, loss) = (d.external_work, d.internal_energy, d.accounts.transfer);
+    println!("indenter's work {work:.5e} J, stored {stored:.5e} J, reconnections' loss {loss:.5e} J");
+    assert_eq!(d.kinetic_energy, 0.0, "a quasi-static run has no kinetic energy");
+    assert!(work - stored > 0.01 * work, "the reconnections cost energy: stored {stored} J of {work} J");
+    assert!(
+        (work - stored - loss).abs() <= 1e-3 * work,
+        "unbooked {:.3e} J of {work:.3e} J (loss booked {loss:.3e} J)",
+        work - stored - loss
+    );
+}

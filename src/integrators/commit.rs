@@ -42,11 +42,13 @@ impl Simulation {
             mass_scaling_energy,
             discrete_energy,
             indenter_force,
+            equilibration_loss,
         } = kernel;
         self.indenter_force = indenter_force;
         self.external_work += external_work;
         self.energy_accounts.wall_work += wall_work;
         self.energy_accounts.mass_scaling += mass_scaling_energy;
+        self.energy_accounts.transfer += equilibration_loss;
         if self.settings.time_step == TimeStepRule::Energy {
             // KMOW: the next step conserves this step's discrete energy (with its defect).
             self.energy_target = Some(discrete_energy);

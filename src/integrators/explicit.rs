@@ -99,6 +99,7 @@ impl Simulation {
             external_work,
             wall_work,
             mass_scaling_energy,
+            equilibration_loss: 0.0,
             discrete_energy,
             indenter_force: Vec::new(),
         })

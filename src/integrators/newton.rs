@@ -16,9 +16,9 @@ use crate::action::tangent::{LinearSolve, MatrixFreeTangent, TangentPattern};
 use crate::case::LinearSolver;
 use crate::diagnostics::{Stage, StageClock};
 use crate::physics::boundary::Constraint;
-use crate::physics::indenter::{self, IndenterContact};
+use crate::physics::indenter::IndenterContact;
 use crate::simulation::Simulation;
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 use rayon::prelude::*;
 use variational::{Tangent, Update};
 
@@ -182,15 +182,6 @@ impl Simulation {
             indenter_time: self.time + alpha * h,
             indenter_force_before,
         })
-    }
-
-    /// The rigid indenters' penalty on the material points at `point_position` at `time`,
-    /// with its nodal forces gathered; `None` without indenters.
-    fn indenter_contact(&self, point_position: &[Vector3<f64>], time: f64) -> Option<IndenterContact> {
-        let p = &self.points;
-        let mut c = indenter::contact(&self.constraints.indenters, point_position, &p.spacing, &p.failed, time)?;
-        c.nodal_force = self.shape.gather_vector(&c.point_force, self.nodes.len());
-        Some(c)
     }
 
     /// `sqrt(N) max_p m_p c_p^2 / h_p` over the unfailed material points: the scale of the
@@ -367,17 +358,23 @@ impl Simulation {
         })
     }
 
-    /// Work of the reactions holding prescribed motions over a quasi-static step: on each held
-    /// component the trapezoidal rule, `-(f_k + f_{k+1}) / 2 . (y - x_k)` (exact for a linear
-    /// response), `f_k` the committed force of the step before.
-    fn quasi_static_reaction_work(&self, setup: &NewtonSetup, y: &[Vector3<f64>], force: &[Vector3<f64>]) -> f64 {
+    /// A quasi-static step's works by the trapezoidal rule (exact for a linear response) from
+    /// `f_k`, the nodal force at its start (after a reconnection, on the new functions):
+    /// `(reactions, equilibration)`. The reactions holding prescribed motions do
+    /// `-(f_k + f_{k+1}) / 2 . (y - x_k)` on the held components; on the free ones the step
+    /// releases `f_k / 2 . (y - x_k)`, the out-of-balance force a reconnection left (zero to
+    /// Newton's tolerance on unchanged functions), which no inertia turns into motion.
+    fn quasi_static_works(&self, setup: &NewtonSetup, y: &[Vector3<f64>], force: &[Vector3<f64>]) -> (f64, f64) {
         let (x, before) = (&self.nodes.position, &self.nodes.force);
-        deterministic_sum(self.nodes.len(), |a| {
+        let works = deterministic_sum(self.nodes.len(), |a| {
             (0..3)
-                .filter(|&i| setup.fixed[3 * a + i])
-                .map(|i| -0.5 * (before[a][i] + force[a][i]) * (y[a][i] - x[a][i]))
-                .sum::<f64>()
-        })
+                .map(|i| match setup.fixed[3 * a + i] {
+                    true => Vector2::new(-0.5 * (before[a][i] + force[a][i]) * (y[a][i] - x[a][i]), 0.0),
+                    false => Vector2::new(0.0, 0.5 * before[a][i] * (y[a][i] - x[a][i])),
+                })
+                .sum::<Vector2<f64>>()
+        });
+        (works.x, works.y)
     }
 
     /// One Newton iteration from the predictor, for benchmarks: evaluation with tangents, then
@@ -480,10 +477,12 @@ impl Simulation {
             })
             .collect();
         self.constraints.apply(&mut velocity);
-        let reaction_work = match self.constraints.has_prescribed_velocity() {
-            true if setup.inertia => self.reaction_work(&setup, &y, &current.force, &velocity),
-            true => self.quasi_static_reaction_work(&setup, &y, &current.force),
-            false => 0.0,
+        let (reaction_work, equilibration_loss) = match setup.inertia {
+            true if self.constraints.has_prescribed_velocity() => {
+                (self.reaction_work(&setup, &y, &current.force, &velocity), 0.0)
+            }
+            true => (0.0, 0.0),
+            false => self.quasi_static_works(&setup, &y, &current.force),
         };
         // The quasi-static drag's work on the free components, `-mu |y - x_k|^2_M / h^2`.
         let drag_work = match setup.inertia {
@@ -569,6 +568,7 @@ impl Simulation {
             external_work,
             wall_work: 0.0,
             mass_scaling_energy: 0.0,
+            equilibration_loss,
             discrete_energy,
             indenter_force: end_contact.map(|c| c.on_indenters).unwrap_or_default(),
         })

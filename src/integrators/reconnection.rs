@@ -57,8 +57,12 @@ impl Simulation {
         clock.book(Stage::Transfer);
         let transfer = self.transfer_velocities((momentum_before, angular_before), kinetic_before);
         let kinetic_after = self.nodal_kinetics().0;
-        self.energy_accounts.contact += transfer.contact_loss;
-        self.energy_accounts.transfer += kinetic_before - kinetic_after - transfer.contact_loss;
+        // A quasi-static step's nodal velocities are displacement rates, not motion: their
+        // change is no energy (its reconnections' loss is booked by the next step instead).
+        if self.settings.inertia {
+            self.energy_accounts.contact += transfer.contact_loss;
+            self.energy_accounts.transfer += kinetic_before - kinetic_after - transfer.contact_loss;
+        }
         if let Some(target) = self.energy_target {
             // The transfer's change of kinetic energy is booked, not chased by the step.
             self.energy_target = Some(target + kinetic_after - kinetic_before);
@@ -147,11 +151,16 @@ impl Simulation {
         })
     }
 
-    /// Nodal forces of the current configuration with the current shape functions.
+    /// Nodal forces of the current configuration with the current shape functions, the
+    /// indenters' penalty included (as in a committed step's force).
     pub(crate) fn update_forces_after_reconnection(&mut self) {
         let stress = self.force_stress(&self.points.first_piola_stress);
-        let internal = self.shape.internal_force(&stress, self.nodes.len());
+        let mut force = self.shape.internal_force(&stress, self.nodes.len());
         self.nodes.external_force = self.external_forces();
-        self.nodes.force = internal.iter().zip(&self.nodes.external_force).map(|(fi, fe)| fi + fe).collect();
+        force.iter_mut().zip(&self.nodes.external_force).for_each(|(f, fe)| *f += fe);
+        if let Some(c) = self.indenter_contact(&self.points.position, self.time) {
+            force.iter_mut().zip(&c.nodal_force).for_each(|(f, fc)| *f += fc);
+        }
+        self.nodes.force = force;
     }
 }

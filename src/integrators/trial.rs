@@ -3,6 +3,7 @@
 //! is committed), the nodal forces and the potential. Both kernels and the commit read these.
 
 use crate::action::scatter::deterministic_sum;
+use crate::physics::indenter::{self, IndenterContact};
 use crate::simulation::{Simulation, SolverError};
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
@@ -35,9 +36,21 @@ pub struct StepKernel {
     pub discrete_energy: f64,
     /// The force on each rigid indenter at the end of the step (N).
     pub indenter_force: Vec<nalgebra::Vector3<f64>>,
+    /// A quasi-static step's release of the out-of-balance force its start had (see
+    /// [`crate::diagnostics::EnergyAccounts::transfer`]).
+    pub equilibration_loss: f64,
 }
 
 impl Simulation {
+    /// The rigid indenters' penalty on the material points at `point_position` at `time`,
+    /// with its nodal forces gathered; `None` without indenters.
+    pub(crate) fn indenter_contact(&self, point_position: &[Vector3<f64>], time: f64) -> Option<IndenterContact> {
+        let p = &self.points;
+        let mut c = indenter::contact(&self.constraints.indenters, point_position, &p.spacing, &p.failed, time)?;
+        c.nodal_force = self.shape.gather_vector(&c.point_force, self.nodes.len());
+        Some(c)
+    }
+
     /// `T_p = V_p0 P_p F_{p,r}^T`: the stress measure that the force gather needs.
     pub(crate) fn force_stress(&self, first_piola: &[Matrix3<f64>]) -> Vec<Matrix3<f64>> {
         let p = &self.points;
