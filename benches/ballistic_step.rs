@@ -17,11 +17,17 @@ fn ballistic_step(c: &mut Criterion) {
     let level = std::env::var("OTM_BENCH_LEVEL").unwrap_or_else(|_| "medium".into());
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ballistics/quarter-1.27mm.toml");
     let case = LoadedCase::load(&path, Some(&level), &[]).unwrap();
-    let mut sim = Simulation::new(&case).unwrap();
+    // As `otm-var run` does, each step runs inside the pool: its parallel loops then start on
+    // a worker thread instead of being injected from the bench's own thread (which sleeps and
+    // wakes at every loop, even with one worker).
+    let pool = rayon::ThreadPoolBuilder::new().build().expect("thread pool");
+    let mut sim = pool.install(|| Simulation::new(&case)).unwrap();
     let start = std::time::Instant::now();
-    while sim.time < MID_PERFORATION {
-        sim.advance().unwrap();
-    }
+    pool.install(|| {
+        while sim.time < MID_PERFORATION {
+            sim.advance().unwrap();
+        }
+    });
     eprintln!(
         "{level}: {} material points at t = {:.2} us after {} steps ({:.0} s to get there)",
         sim.points.len(),
@@ -34,7 +40,7 @@ fn ballistic_step(c: &mut Criterion) {
     group.sample_size(10);
     group.throughput(Throughput::Elements(points as u64));
     let (before, steps_before) = (sim.timings, sim.step);
-    group.bench_function(format!("quarter_1.27mm_{level}"), |b| b.iter(|| sim.advance().unwrap()));
+    group.bench_function(format!("quarter_1.27mm_{level}"), |b| b.iter(|| pool.install(|| sim.advance().unwrap())));
     group.finish();
     let steps = (sim.step - steps_before) as f64;
     let t = sim.timings.since(&before);
@@ -43,7 +49,7 @@ fn ballistic_step(c: &mut Criterion) {
         "{points} points, {} threads, {steps} steps to t = {:.2} us: {:.3} us per material-point-step (kinematics {:.3}, \
          constitutive {:.3}, forces {:.3}, neighbourhoods {:.3}, shape functions {:.3}, transfer {:.3}, fracture {:.3}); \
          {} neighbour-list searches; memory {:.0} bytes per material point",
-        rayon::current_num_threads(),
+        pool.current_num_threads(),
         sim.time * 1e6,
         per(t.total()),
         per(t.kinematics),
