@@ -18,7 +18,7 @@ use crate::diagnostics::{Stage, StageClock};
 use crate::physics::boundary::Constraint;
 use crate::physics::indenter::IndenterContact;
 use crate::simulation::Simulation;
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 use rayon::prelude::*;
 use variational::{Tangent, Update};
 
@@ -358,23 +358,27 @@ impl Simulation {
         })
     }
 
-    /// A quasi-static step's works by the trapezoidal rule (exact for a linear response) from
-    /// `f_k`, the nodal force at its start (after a reconnection, on the new functions):
-    /// `(reactions, equilibration)`. The reactions holding prescribed motions do
-    /// `-(f_k + f_{k+1}) / 2 . (y - x_k)` on the held components; on the free ones the step
-    /// releases `f_k / 2 . (y - x_k)`, the out-of-balance force a reconnection left (zero to
-    /// Newton's tolerance on unchanged functions), which no inertia turns into motion.
-    fn quasi_static_works(&self, setup: &NewtonSetup, y: &[Vector3<f64>], force: &[Vector3<f64>]) -> (f64, f64) {
+    /// A quasi-static step's works from `f_k`, the nodal force at its start (after a
+    /// reconnection, on the new functions): `(reactions, equilibration, drag)`. By the
+    /// trapezoidal rule (exact for a linear response) the reactions holding prescribed motions
+    /// do `-(f_k + f_{k+1}) / 2 . (y - x_k)` on the held components, and on the free ones the
+    /// step releases `f_k / 2 . (y - x_k)`, the out-of-balance force a reconnection left (zero
+    /// to Newton's tolerance on unchanged functions), which no inertia turns into motion; the
+    /// drag does `-mu |y - x_k|^2_M / h^2` on the free components.
+    fn quasi_static_works(&self, setup: &NewtonSetup, y: &[Vector3<f64>], force: &[Vector3<f64>]) -> (f64, f64, f64) {
         let (x, before) = (&self.nodes.position, &self.nodes.force);
         let works = deterministic_sum(self.nodes.len(), |a| {
             (0..3)
-                .map(|i| match setup.fixed[3 * a + i] {
-                    true => Vector2::new(-0.5 * (before[a][i] + force[a][i]) * (y[a][i] - x[a][i]), 0.0),
-                    false => Vector2::new(0.0, 0.5 * before[a][i] * (y[a][i] - x[a][i])),
+                .map(|i| {
+                    let d = y[a][i] - x[a][i];
+                    match setup.fixed[3 * a + i] {
+                        true => Vector3::new(-0.5 * (before[a][i] + force[a][i]) * d, 0.0, 0.0),
+                        false => Vector3::new(0.0, 0.5 * before[a][i] * d, -setup.mass_over_h[a] * d * d),
+                    }
                 })
-                .sum::<Vector2<f64>>()
+                .sum::<Vector3<f64>>()
         });
-        (works.x, works.y)
+        (works.x, works.y, works.z)
     }
 
     /// One Newton iteration from the predictor, for benchmarks: evaluation with tangents, then
@@ -477,22 +481,12 @@ impl Simulation {
             })
             .collect();
         self.constraints.apply(&mut velocity);
-        let (reaction_work, equilibration_loss) = match setup.inertia {
+        let (reaction_work, equilibration_loss, drag_work) = match setup.inertia {
             true if self.constraints.has_prescribed_velocity() => {
-                (self.reaction_work(&setup, &y, &current.force, &velocity), 0.0)
+                (self.reaction_work(&setup, &y, &current.force, &velocity), 0.0, 0.0)
             }
-            true => (0.0, 0.0),
+            true => (0.0, 0.0, 0.0),
             false => self.quasi_static_works(&setup, &y, &current.force),
-        };
-        // The quasi-static drag's work on the free components, `-mu |y - x_k|^2_M / h^2`.
-        let drag_work = match setup.inertia {
-            true => 0.0,
-            false => -deterministic_sum(n, |a| {
-                (0..3)
-                    .filter(|&i| !setup.fixed[3 * a + i])
-                    .map(|i| setup.mass_over_h[a] * (y[a][i] - x[a][i]).powi(2))
-                    .sum::<f64>()
-            }),
         };
         // The committed internal variables are those of the updates at x_alpha, the functional
         // that was minimised (what they dissipated is what the step booked); the stress and
