@@ -133,7 +133,7 @@ impl ShapeFunctions {
 
 /// `m v`, written out: nalgebra's generic product does not inline in the gather loops.
 #[inline(always)]
-fn mat_vec(m: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+pub(crate) fn mat_vec(m: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
     let c = m.as_slice(); // column-major
     Vector3::new(
         c[0] * v.x + c[3] * v.y + c[6] * v.z,
@@ -144,7 +144,7 @@ fn mat_vec(m: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
 
 /// `m += a (x) b`, written out for the same reason.
 #[inline(always)]
-fn add_outer(m: &mut Matrix3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) {
+pub(crate) fn add_outer(m: &mut Matrix3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) {
     let c = m.as_mut_slice();
     for j in 0..3 {
         c[3 * j] += a.x * b[j];

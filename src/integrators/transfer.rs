@@ -5,7 +5,7 @@
 //! seize, or the consistent-mass projection).
 
 use crate::action::projection::{correct_momenta, Constraint};
-use crate::action::scatter::deterministic_sum;
+use crate::action::scatter::{add_outer, deterministic_sum, mat_vec};
 use crate::case::VelocityTransfer;
 use crate::kinematics::shape_functions::ldlt_inverse;
 use crate::simulation::Simulation;
@@ -112,6 +112,23 @@ fn moment_inverse(d: &Matrix3<f64>) -> Matrix3<f64> {
     inverse
 }
 
+/// `D += (r r^T) w` on the upper triangle only: `D` is symmetric, and `r_i r_j = r_j r_i`
+/// exactly, so [`mirror_upper`] then gives the bits of the full sum at two thirds of its cost.
+#[inline(always)]
+fn add_second_moment(d: &mut Matrix3<f64>, r: &Vector3<f64>, w: f64) {
+    for c in 0..3 {
+        for row in 0..=c {
+            d[(row, c)] += r[row] * r[c] * w;
+        }
+    }
+}
+
+/// The lower triangle of a symmetric matrix from its upper one.
+#[inline(always)]
+fn mirror_upper(d: &mut Matrix3<f64>) {
+    (d[(1, 0)], d[(2, 0)], d[(2, 1)]) = (d[(0, 1)], d[(0, 2)], d[(1, 2)]);
+}
+
 /// `C = B D^{-1}` of one point, scaled down where its affine energy `tr(B D^{-1} B^T)` exceeds
 /// `AFFINE_ENERGY_GROWTH` times `budget` (see `Simulation::affine_gradients`).
 fn affine_gradient(b: &Matrix3<f64>, d_inverse: &Matrix3<f64>, budget: Option<f64>) -> Matrix3<f64> {
@@ -179,9 +196,10 @@ impl Simulation {
                     let weighted = velocity[a] * self.shape.value[k];
                     let r = x[a] - xp[p];
                     v += weighted;
-                    b += weighted * r.transpose();
-                    d += r * r.transpose() * self.shape.value[k];
+                    add_outer(&mut b, &weighted, &r);
+                    add_second_moment(&mut d, &r, self.shape.value[k]);
                 }
+                mirror_upper(&mut d);
                 ((v, b), (b * moment_inverse(&d)).component_mul(&b).sum())
             })
             .unzip();
@@ -193,13 +211,11 @@ impl Simulation {
     fn second_moment_inverse(&self, p: usize) -> Matrix3<f64> {
         let h = &self.shape.neighbourhoods;
         let (x, xp) = (&self.nodes.position, &self.points.position);
-        let d: Matrix3<f64> = h
-            .pairs(p)
-            .map(|k| {
-                let r = x[h.pair_node[k] as usize] - xp[p];
-                r * r.transpose() * self.shape.value[k]
-            })
-            .sum();
+        let mut d = Matrix3::zeros();
+        for k in h.pairs(p) {
+            add_second_moment(&mut d, &(x[h.pair_node[k] as usize] - xp[p]), self.shape.value[k]);
+        }
+        mirror_upper(&mut d);
         moment_inverse(&d)
     }
 
@@ -294,7 +310,7 @@ impl Simulation {
             if affine.is_empty() {
                 vp[p]
             } else {
-                vp[p] + affine[p] * (x[h.pair_node[k] as usize] - xp[p])
+                vp[p] + mat_vec(&affine[p], &(x[h.pair_node[k] as usize] - xp[p]))
             }
         };
         let mass = &self.points.mass;
