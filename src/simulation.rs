@@ -43,6 +43,8 @@ pub struct Settings {
     pub inertia: bool,
     /// FLIP's share of the points' velocities with the `flip` transfer (1: pure FLIP).
     pub flip_fraction: f64,
+    /// `solver.keep_nodal_remainder` (APIC only).
+    pub keep_nodal_remainder: bool,
     /// Eigenerosion (METHOD.md section 6), when the case has a fracture model.
     pub fracture: Option<Eigenerosion>,
     /// Variational mode: relative residual of Newton, and its iteration limit.

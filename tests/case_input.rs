@@ -176,6 +176,11 @@ fn bad_inputs() -> Vec<(String, &'static str)> {
             ),
             "key `boundary[0].where`: needs exactly one selector (x_min, ..., z_max, plane or box), found 2",
         ),
+        // The nodal remainder is what APIC's affine fields leave: no other transfer has one.
+        (
+            BASE.replace("[[materials]]", "[solver]\nkeep_nodal_remainder = true\n\n[[materials]]"),
+            "key `solver.keep_nodal_remainder`: applies to velocity_transfer = \"apic\" only",
+        ),
         // A name that would break the rows of bodies.csv (#22, CSV quoting).
         (
             BASE.replace("name = \"block\"", "name = \"le,ft\\nX\""),

@@ -47,8 +47,14 @@ fn apic_keeps_a_rigid_spin() {
 /// nobody booked (the contact's and transfer's losses are booked) within 1% of the initial.
 #[test]
 fn every_transfer_books_what_it_removes_in_a_collision() {
-    for transfer in ["projection", "flip", "pic", "apic"] {
-        let loaded = case("colliding-blocks.toml", &[&format!("solver.velocity_transfer=\"{transfer}\"")]);
+    for (transfer, remainder) in
+        [("projection", false), ("flip", false), ("pic", false), ("apic", false), ("apic", true)]
+    {
+        let loaded = case(
+            "colliding-blocks.toml",
+            &[&format!("solver.velocity_transfer=\"{transfer}\""), &format!("solver.keep_nodal_remainder={remainder}")],
+        );
+        let transfer = if remainder { "apic + remainder" } else { transfer };
         let mut sim = Simulation::new(&loaded).unwrap();
         let d0 = sim.diagnostics();
         let mut unbooked = 0.0f64;
@@ -103,4 +109,50 @@ fn the_seizing_loss_of_elastic_blocks_vanishes_with_the_spacing() {
     );
     assert!(coarse < perfectly_inelastic, "{coarse:e} J above the perfectly inelastic loss");
     assert!(coarse / fine > 1.6, "loss {coarse:e} -> {fine:e} J on halving the spacing: not first order");
+}
+
+/// Two elastic bars meeting at 10 m/s (uniaxial strain, c = 5 874 m/s): with
+/// `solver.keep_nodal_remainder` the nodes keep what the points' affine fields do not carry,
+/// except where the bodies share nodes, so the contact still seizes: at 1.5 us both bars'
+/// velocities are APIC's to 2% (measured 5.682 / 4.318 m/s against 5.688 / 4.312; the exact
+/// wave gives about 5.6 / 4.4; with the remainder kept at the shared nodes too they were
+/// 7.05 / 2.95), while the reconnections remove at most 0.6 of what APIC's remove (measured
+/// 7.3e-5 against 1.76e-4 J). Linear momentum to 1e-10, and the unbooked energy at the
+/// integrator's error.
+#[test]
+fn the_nodal_remainder_lowers_the_transfer_loss_and_keeps_the_seizing() {
+    let run = |remainder: bool| {
+        let loaded = case(
+            "bar-impact.toml",
+            &["solver.velocity_transfer=\"apic\"", &format!("solver.keep_nodal_remainder={remainder}")],
+        );
+        let mut sim = Simulation::new(&loaded).unwrap();
+        let d0 = sim.diagnostics();
+        while sim.time < loaded.case.run.end_time * (1.0 - 1e-12) {
+            sim.advance().unwrap();
+        }
+        let d = sim.diagnostics();
+        assert!(relative(d.momentum, d0.momentum) < 1e-10, "remainder {remainder}: momentum");
+        // The integrator's own error over the 59 steps: measured 1.8e-4 (APIC) and 2.6e-4.
+        let unbooked = (d.total_energy() - d0.total_energy()) / d0.total_energy();
+        assert!(unbooked.abs() < 1e-3, "remainder {remainder}: unbooked energy {unbooked:e} of the initial");
+        let velocity = |body: usize| {
+            let range = sim.bodies[body].points.clone();
+            let (m, mv) = range.fold((0.0, 0.0), |(m, mv), p| {
+                (m + sim.points.mass[p], mv + sim.points.mass[p] * sim.points.velocity[p].x)
+            });
+            mv / m
+        };
+        ((velocity(0), velocity(1)), d.accounts.contact + d.accounts.transfer)
+    };
+    let ((left_apic, right_apic), loss_apic) = run(false);
+    let ((left, right), loss) = run(true);
+    eprintln!(
+        "bars at 1.5 us: APIC {left_apic:.3} / {right_apic:.3} m/s, loss {loss_apic:.3e} J; \
+         with the remainder {left:.3} / {right:.3} m/s, loss {loss:.3e} J"
+    );
+    for (with, without) in [(left, left_apic), (right, right_apic)] {
+        assert!((with - without).abs() < 0.02 * without, "bar velocity {with} against APIC's {without}");
+    }
+    assert!(loss > 0.0 && loss < 0.6 * loss_apic, "reconnection loss {loss:e} J against APIC's {loss_apic:e} J");
 }

@@ -113,6 +113,13 @@ pub struct SolverSection {
     /// the rest the interpolated (PIC) ones, `v_p = theta (v_p + N dv) + (1 - theta) N v`.
     #[serde(default = "default_one_f64")]
     pub flip_fraction: f64,
+    /// `velocity_transfer = "apic"`: a reconnection also hands the nodes back the part of their
+    /// velocities the material points' affine fields do not carry, `r_a = v_a - (APIC point to
+    /// node on the functions being replaced)`, momentum-free and cut back so that the kinetic
+    /// energy does not rise; a reconnection onto unchanged functions is then the identity
+    /// **(ours)**. Default `false` (a study: see docs/CHOICES.md).
+    #[serde(default)]
+    pub keep_nodal_remainder: bool,
     /// `false`: the variational mode's steps drop the kinetic part of the action, each step
     /// the static equilibrium `f(x_{k+1}) = 0` at the step's prescribed motion (quasi-static
     /// loading), with a drag of `1e-5 M/h^2` on the step's nodal motion that holds the modes

@@ -71,6 +71,12 @@ impl Case {
         }
         let s = &self.solver;
         positive(key(&["solver", "cfl"]), s.cfl)?;
+        if s.keep_nodal_remainder && s.velocity_transfer != VelocityTransfer::Apic {
+            return Err((
+                key(&["solver", "keep_nodal_remainder"]),
+                "applies to velocity_transfer = \"apic\" only (the remainder is what APIC's affine fields do not carry)".into(),
+            ));
+        }
         if !(0.0..=1.0).contains(&s.flip_fraction) {
             return Err((key(&["solver", "flip_fraction"]), format!("must be within [0, 1], got {}", s.flip_fraction)));
         }

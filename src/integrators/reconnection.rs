@@ -40,6 +40,7 @@ impl Simulation {
         if !self.settings.inertia {
             self.nodes_onto_point_motion(h);
         }
+        let remainder = self.nodal_remainder();
         self.shape = self.build_shape_functions()?;
         self.tangent_pattern = None;
         // Points already failed that again have no max-ent functions are not counted again.
@@ -55,7 +56,8 @@ impl Simulation {
         clock.book_measured(Stage::Neighbourhoods, self.shape.search_seconds);
         clock.book_measured(Stage::ShapeFunctions, self.shape.lme_seconds);
         clock.book(Stage::Transfer);
-        let transfer = self.transfer_velocities((momentum_before, angular_before), kinetic_before);
+        let transfer =
+            self.transfer_velocities((momentum_before, angular_before), kinetic_before, remainder.as_deref());
         let kinetic_after = self.nodal_kinetics().0;
         // A quasi-static step's nodal velocities are displacement rates, not motion: their
         // change is no energy (its reconnections' loss is booked by the next step instead).

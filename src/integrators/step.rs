@@ -114,6 +114,7 @@ impl Simulation {
             linear_solver: s.linear_solver,
             inertia: s.inertia,
             flip_fraction: s.flip_fraction,
+            keep_nodal_remainder: s.keep_nodal_remainder,
             fracture: Eigenerosion::from_case(case),
             keep_going: false,
             newton_tolerance: s.newton_tolerance,
@@ -238,7 +239,7 @@ impl Simulation {
             (sim.points.velocity_moment, sim.points.affine_energy) = (moment, energy);
             kinetic = kinetic.max(sim.nodal_kinetics().0);
         }
-        sim.transfer_velocities(momenta, kinetic);
+        sim.transfer_velocities(momenta, kinetic, None);
         match sim.settings.velocity_transfer {
             VelocityTransfer::Flip => {}
             VelocityTransfer::Apic => {

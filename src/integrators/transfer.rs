@@ -288,10 +288,73 @@ impl Simulation {
     /// (APIC: their affine fields), and the seizing contact's loss. The projection keeps the
     /// nodal `momenta` = (linear, angular) of before the reconnection and never raises the
     /// nodal kinetic energy above `kinetic_energy` (that of before).
+    /// `solver.keep_nodal_remainder`, on the functions about to be replaced: the nodal
+    /// velocities' remainder `r_a = v_a - w_a`, `m_a w_a = sum_p m_p N_a (v_p + C_p (x_a - x_p))`
+    /// the APIC point to node of the points' current velocities and moments (`C_p = B_p
+    /// D_p^{-1}`), zero at massless nodes. `None` unless the setting is on (APIC with inertia)
+    /// and the points carry moments.
+    pub(crate) fn nodal_remainder(&self) -> Option<Vec<Vector3<f64>>> {
+        let s = &self.settings;
+        let moments = self.points.velocity_moment.len() == self.points.len();
+        if !(s.keep_nodal_remainder && s.velocity_transfer == VelocityTransfer::Apic && s.inertia && moments) {
+            return None;
+        }
+        let affine = self.affine_gradients(None);
+        let h = &self.shape.neighbourhoods;
+        let (x, xp, vp, mass) = (&self.nodes.position, &self.points.position, &self.points.velocity, &self.points.mass);
+        let n = self.nodes.len();
+        let momentum = self.shape.scatter(n, |p, k| {
+            (vp[p] + mat_vec(&affine[p], &(x[h.pair_node[k] as usize] - xp[p]))) * (mass[p] * self.shape.value[k])
+        });
+        let carried = velocities_of(&momentum, &self.nodes.mass);
+        Some(
+            (0..n)
+                .into_par_iter()
+                .map(|a| {
+                    let massive = crate::state::inverse_mass(self.nodes.mass[a]) > 0.0;
+                    if massive {
+                        self.nodes.velocity[a] - carried[a]
+                    } else {
+                        Vector3::zeros()
+                    }
+                })
+                .collect(),
+        )
+    }
+
+    /// Adds the `remainder` of [`Self::nodal_remainder`] to the transferred nodal velocities
+    /// `v` except at nodes `shared` by two bodies, which keep the average that makes contact
+    /// seize (METHOD.md section 5; kept there, the remainder holds the velocity jump between
+    /// the bodies: two elastic bars meeting at 10 m/s then part with 2.9 and 7.1 m/s at 1.5 us
+    /// instead of about 4.4 and 5.6). Without constraints the remainder is first made free of
+    /// linear and angular momentum on the new masses (on unchanged functions it already is:
+    /// APIC keeps both momenta); with them (which take momentum anyway) its held components
+    /// are zeroed. Then it is cut back by the largest share in [0, 1] that keeps the kinetic
+    /// energy within `kinetic_energy`.
+    fn add_remainder(
+        &self,
+        v: Vec<Vector3<f64>>,
+        remainder: &[Vector3<f64>],
+        shared: &[bool],
+        kinetic_energy: f64,
+    ) -> Vec<Vector3<f64>> {
+        let (n, m) = (self.nodes.len(), &self.nodes.mass);
+        let keeps = |a: usize| !shared[a] && crate::state::inverse_mass(m[a]) > 0.0;
+        let mut r: Vec<Vector3<f64>> = (0..n).map(|a| if keeps(a) { remainder[a] } else { Vector3::zeros() }).collect();
+        if self.constraints.is_empty() {
+            correct_momenta(&self.nodes.position, m, (Vector3::zeros(), Vector3::zeros()), &mut r, None);
+        } else {
+            self.constraints.apply_homogeneous(&mut r);
+        }
+        let target: Vec<Vector3<f64>> = (0..n).map(|a| v[a] + r[a]).collect();
+        blend_within(m, &v, &target, kinetic_energy).1
+    }
+
     pub(crate) fn transfer_velocities(
         &mut self,
         momenta: (Vector3<f64>, Vector3<f64>),
         kinetic_energy: f64,
+        remainder: Option<&[Vector3<f64>]>,
     ) -> Transfer {
         let n = self.nodes.len();
         // v_a = sum_p m_p u_pa N_a / m_a, u_pa = v_p (APIC: v_p + C_p (x_a - x_p)): linear
@@ -344,6 +407,10 @@ impl Simulation {
                 };
                 if theta < 1.0 && self.constraints.is_empty() {
                     correct_momenta(&self.nodes.position, &self.nodes.mass, momenta, &mut v, None);
+                }
+                if let Some(remainder) = remainder {
+                    self.constraints.apply(&mut v);
+                    v = self.add_remainder(v, remainder, &shared, kinetic_energy);
                 }
                 self.last_transfer_blend = theta;
                 self.nodes.velocity = v;
@@ -399,6 +466,38 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A reconnection onto the functions the nodal velocities were just interpolated with
+    /// (the vibrating bar a quarter period in, points given `v_p`, `B_p` of the current nodal
+    /// field, the functions rebuilt at the same configuration) is the identity with
+    /// `solver.keep_nodal_remainder`: the nodes get back exactly what the points' affine fields
+    /// did not carry; APIC alone smooths the field's non-affine part away.
+    #[test]
+    fn a_reconnection_onto_unchanged_functions_keeps_the_nodal_velocities_with_the_remainder() {
+        let change = |remainder: bool| {
+            let path =
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/verification/elastic-vibration.toml");
+            let overrides: Vec<crate::case::Override> =
+                ["solver.velocity_transfer=\"apic\"".to_string(), format!("solver.keep_nodal_remainder={remainder}")]
+                    .iter()
+                    .map(|o| crate::case::Override::parse(o).unwrap())
+                    .collect();
+            let loaded = crate::case::LoadedCase::load(&path, None, &overrides).unwrap();
+            let mut sim = Simulation::new(&loaded).unwrap();
+            while sim.time < loaded.case.run.end_time / 80.0 {
+                sim.advance().unwrap();
+            }
+            let before = sim.nodes.velocity.clone();
+            sim.points.velocity = sim.point_velocities_after_step(&before);
+            sim.reconnect(sim.last.dt, &mut crate::diagnostics::StageClock::start()).unwrap();
+            let scale = before.iter().map(|v| v.norm()).fold(0.0, f64::max);
+            before.iter().zip(&sim.nodes.velocity).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max) / scale
+        };
+        let (with, without) = (change(true), change(false));
+        eprintln!("largest change of a nodal velocity: {with:.2e} with the remainder, {without:.2e} without");
+        assert!(with < 1e-10, "the remainder's reconnection changed a nodal velocity by {with:e} of the largest");
+        assert!(without > 1e-3, "APIC alone should smooth the non-affine part: changed {without:e}");
+    }
 
     /// The second moment of a neighbourhood in a plane has no inverse across it: the
     /// eigen route leaves that direction out, and a well-conditioned moment takes the
