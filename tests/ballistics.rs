@@ -271,6 +271,37 @@ fn coarse_models_perforate_at_400_alike_and_stop_at_60() {
     }
 }
 
+/// `--finished-only` runs nothing: the table and figures of the finished runs (an interrupted
+/// campaign's partial report), the unfinished ones named and left out.
+#[test]
+fn a_sweep_with_finished_only_reports_the_finished_runs_and_runs_nothing() {
+    let out = scratch("sweep-finished-only");
+    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ballistics/quarter-0.8mm.toml");
+    let sweep = |speeds: &str, extra: &[&str]| {
+        otm()
+            .arg("sweep")
+            .arg(&case)
+            .args(["--level", "coarse", "--speeds", speeds, "--set", "run.end_time=1e-6", "--out"])
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let nothing = sweep("300", &["--finished-only"]);
+    assert!(!nothing.status.success(), "nothing finished yet: an error");
+    assert!(String::from_utf8_lossy(&nothing.stderr).contains("no finished run to report"));
+    let first = sweep("300", &[]);
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    let partial = sweep("150,300", &["--finished-only"]);
+    let log = String::from_utf8_lossy(&partial.stderr);
+    assert!(partial.status.success(), "{log}");
+    assert!(log.contains("V150: not finished, left out (--finished-only)"), "{log}");
+    assert!(!log.contains("running"), "{log}");
+    assert!(!out.join("quarter-0.8mm/V150").exists(), "nothing is run");
+    let table = otm_var::ballistics::campaign::read_records(&out.join("sweep.csv")).unwrap();
+    assert_eq!(table.iter().map(|r| r.impact_speed).collect::<Vec<_>>(), [300.0]);
+}
+
 /// A sweep writes a CSV of its runs and, run again, redoes none of them.
 #[test]
 fn a_sweep_resumes_without_redoing_finished_runs() {

@@ -221,6 +221,10 @@ pub struct SweepArgs {
     /// there, and the fit then has runs on both sides of the limit.
     #[arg(long, value_name = "CSV")]
     pub above_limits: Option<PathBuf>,
+    /// Run nothing: write sweep.csv and the figures of the runs already finished (the partial
+    /// table of an interrupted campaign; the others are named on stderr and left out).
+    #[arg(long)]
+    pub finished_only: bool,
 }
 
 /// Options of `otm-var ballistic-limit`.
