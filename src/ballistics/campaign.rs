@@ -250,6 +250,19 @@ impl Launcher {
     }
 }
 
+/// The records of the `specs` whose runs have finished, the others named on stderr and left
+/// out (`sweep --finished-only`: the partial table of a stopped campaign); an error if none has.
+pub fn finished_records(specs: &[RunSpec]) -> Result<Vec<RunRecord>> {
+    let (done, left): (Vec<&RunSpec>, Vec<&RunSpec>) = specs.iter().partition(|s| finished(s));
+    for spec in left {
+        eprintln!("otm-var: {}: not finished, left out (--finished-only)", spec.directory.display());
+    }
+    if done.is_empty() {
+        bail!("no finished run to report (--finished-only)");
+    }
+    done.into_iter().map(read_record).collect()
+}
+
 /// The record of a finished run from its summary.toml.
 pub fn read_record(spec: &RunSpec) -> Result<RunRecord> {
     let path = spec.directory.join("summary.toml");

@@ -109,7 +109,7 @@ fn same_level(spec: &RunSpec, summary: &toml::Table, path: &Path) -> Result<()> 
 }
 
 /// Whether a spec's directory holds a finished run.
-pub fn finished(spec: &RunSpec) -> bool {
+pub(super) fn finished(spec: &RunSpec) -> bool {
     matches!(state_of(spec), Ok(RunState::Done(_)))
 }
 

@@ -113,19 +113,7 @@ pub fn sweep(args: &SweepArgs) -> Result<()> {
             specs.push(spec(&args.campaign, &case, *v, dir, None));
         }
     }
-    let records = if args.finished_only {
-        let (done, left): (Vec<RunSpec>, Vec<RunSpec>) =
-            specs.into_iter().partition(crate::ballistics::run_state::finished);
-        for spec in &left {
-            eprintln!("otm-var: {}: not finished, left out (--finished-only)", spec.directory.display());
-        }
-        if done.is_empty() {
-            bail!("{}: no finished run to report (--finished-only)", out.display());
-        }
-        done.iter().map(campaign::read_record).collect::<Result<Vec<_>>>()?
-    } else {
-        launcher.run_all(&specs)?
-    };
+    let records = if args.finished_only { campaign::finished_records(&specs)? } else { launcher.run_all(&specs)? };
     let csv = out.join("sweep.csv");
     campaign::write_records(&csv, &records)?;
     for r in &records {
