@@ -284,10 +284,14 @@ impl Simulation {
             .sum()
     }
 
-    /// Nodal velocities on the new shape functions from the material points' velocities
-    /// (APIC: their affine fields), and the seizing contact's loss. The projection keeps the
-    /// nodal `momenta` = (linear, angular) of before the reconnection and never raises the
-    /// nodal kinetic energy above `kinetic_energy` (that of before).
+    /// The mass-weighted average `v_a = sum_p m_p N_a u(p, k) / m_a` of pair velocities `u`
+    /// on the current functions (zero at massless nodes).
+    fn mass_average(&self, u: impl Fn(usize, usize) -> Vector3<f64> + Sync) -> Vec<Vector3<f64>> {
+        let mass = &self.points.mass;
+        let momentum = self.shape.scatter(self.nodes.len(), |p, k| u(p, k) * (mass[p] * self.shape.value[k]));
+        velocities_of(&momentum, &self.nodes.mass)
+    }
+
     /// `solver.keep_nodal_remainder`, on the functions about to be replaced: the nodal
     /// velocities' remainder `r_a = v_a - w_a`, `m_a w_a = sum_p m_p N_a (v_p + C_p (x_a - x_p))`
     /// the APIC point to node of the points' current velocities and moments (`C_p = B_p
@@ -301,12 +305,9 @@ impl Simulation {
         }
         let affine = self.affine_gradients(None);
         let h = &self.shape.neighbourhoods;
-        let (x, xp, vp, mass) = (&self.nodes.position, &self.points.position, &self.points.velocity, &self.points.mass);
+        let (x, xp, vp) = (&self.nodes.position, &self.points.position, &self.points.velocity);
         let n = self.nodes.len();
-        let momentum = self.shape.scatter(n, |p, k| {
-            (vp[p] + mat_vec(&affine[p], &(x[h.pair_node[k] as usize] - xp[p]))) * (mass[p] * self.shape.value[k])
-        });
-        let carried = velocities_of(&momentum, &self.nodes.mass);
+        let carried = self.mass_average(|p, k| vp[p] + mat_vec(&affine[p], &(x[h.pair_node[k] as usize] - xp[p])));
         Some(
             (0..n)
                 .into_par_iter()
@@ -350,6 +351,12 @@ impl Simulation {
         blend_within(m, &v, &target, kinetic_energy).1
     }
 
+    /// Nodal velocities on the new shape functions from the material points' velocities
+    /// (APIC: their affine fields), and the seizing contact's loss. The projection keeps the
+    /// nodal `momenta` = (linear, angular) of before the reconnection and never raises the
+    /// nodal kinetic energy above `kinetic_energy` (that of before).
+    /// With `remainder` ([`Self::nodal_remainder`]) APIC's nodes get it back
+    /// ([`Self::add_remainder`]).
     pub(crate) fn transfer_velocities(
         &mut self,
         momenta: (Vector3<f64>, Vector3<f64>),
@@ -376,11 +383,9 @@ impl Simulation {
                 vp[p] + mat_vec(&affine[p], &(x[h.pair_node[k] as usize] - xp[p]))
             }
         };
-        let mass = &self.points.mass;
-        let nodal = self.shape.scatter(n, |p, k| u(p, k) * (mass[p] * self.shape.value[k]));
         let shared = self.shape.shared_nodes(&self.points.body, &self.nodes.body, n);
         let contact_loss = if shared.iter().any(|s| *s) { self.contact_loss(&shared, &u) } else { 0.0 };
-        let mut average = velocities_of(&nodal, &self.nodes.mass);
+        let mut average = self.mass_average(u);
         self.constraints.apply(&mut average);
         let iterations = match self.settings.velocity_transfer {
             VelocityTransfer::Pic | VelocityTransfer::Flip => {
@@ -400,8 +405,7 @@ impl Simulation {
                 let (theta, mut v) = if affine_kinetic <= kinetic_energy * (1.0 + TRANSFER_ENERGY_SLACK) {
                     (1.0, average)
                 } else {
-                    let plain_momentum = self.shape.scatter(n, |p, k| vp[p] * (mass[p] * self.shape.value[k]));
-                    let mut plain = velocities_of(&plain_momentum, m);
+                    let mut plain = self.mass_average(|p, _| vp[p]);
                     self.constraints.apply(&mut plain);
                     blend_within(m, &plain, &average, kinetic_energy)
                 };
@@ -409,7 +413,6 @@ impl Simulation {
                     correct_momenta(&self.nodes.position, &self.nodes.mass, momenta, &mut v, None);
                 }
                 if let Some(remainder) = remainder {
-                    self.constraints.apply(&mut v);
                     v = self.add_remainder(v, remainder, &shared, kinetic_energy);
                 }
                 self.last_transfer_blend = theta;
