@@ -140,3 +140,60 @@ fn heating_stops_at_the_melting_temperature() {
     assert_eq!(u.state.temperature, 853.0);
     assert!(u.dissipated_energy > 0.0);
 }
+
+/// Every point of the block given the update at `f` over the step `h`; returns the update and
+/// the points eigenerosion fails there.
+fn failures_at(energy: &str, f: &Matrix3<f64>, h: f64) -> (variational::Update, usize) {
+    let mut sim = Simulation::new(&aluminium_block(energy, 298.0)).unwrap();
+    let update = sim.materials[0].update(f, &sim.points.internal[0], h).unwrap();
+    for i in 0..sim.points.len() {
+        sim.points.stored_energy[i] = update.stored_energy;
+        sim.points.tensile_energy[i] = update.tensile_energy;
+    }
+    let failed = sim.settings.fracture.as_ref().unwrap().check(&sim.points).failed.len();
+    (update, failed)
+}
+
+/// The plate under the sphere in the first half microsecond: uniaxial strain, 3% in 10 ns
+/// (3e6 1/s: the rate raises the flow stress to about 0.62 GPa, at 2.35 GPa of pressure). The
+/// volumetric-deviatoric split keeps the deviatoric energy, q^2 / 6 mu = 2.48 MJ/m^3, above
+/// Gc / (C eps) = 2.0 MJ/m^3 and erodes the whole block in compression (the default case fails
+/// 14 points under the sphere so by 0.5 us); the spectral split has no positive principal
+/// elastic strain there and fails none.
+#[test]
+fn the_spectral_split_fails_no_point_in_a_fast_uniaxial_compression() {
+    let f = Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, 0.97));
+    let (amor, amor_failed) = failures_at("tensile", &f, 1e-8);
+    let pressure = -amor.cauchy.trace() / 3.0;
+    assert!(pressure > 1.5e9 && amor.state.plastic_strain > 0.0, "p = {pressure:e}, {amor:?}");
+    assert!(amor.tensile_energy > 2.0e6 && amor_failed > 0, "the control: {amor_failed} failed, {amor:?}");
+    let (spectral, spectral_failed) = failures_at("spectral", &f, 1e-8);
+    assert_eq!(spectral.tensile_energy, 0.0);
+    assert_eq!(spectral_failed, 0);
+    // The split changes what drives cracks, not the response.
+    assert_eq!(spectral.first_piola, amor.first_piola);
+}
+
+/// In an elastic simple shear the spectral split keeps half the deviatoric energy (principal
+/// log strains about (g/2, 0, -g/2)); in a uniform dilatation all of it, like the other split;
+/// and it never exceeds the volumetric-deviatoric split's energy (the positive parts of the
+/// principal strains are a part of the deviator's when tr e < 0, and `sum <e_i>_+^2 - (tr
+/// e)^2/3 <= |dev e|^2` when tr e > 0), checked over stretched, sheared and compressed states.
+#[test]
+fn the_spectral_split_keeps_half_a_shear_and_all_of_a_dilatation() {
+    let mut shear = Matrix3::identity();
+    shear[(0, 1)] = 2e-3;
+    let (u, _) = failures_at("spectral", &shear, 1e-6);
+    assert_eq!(u.state.plastic_strain, 0.0, "elastic: {u:?}");
+    assert!((u.tensile_energy / u.stored_energy - 0.5).abs() < 1e-3, "{u:?}");
+    let (d, _) = failures_at("spectral", &(Matrix3::identity() * 1.001), 1e-8);
+    assert!((d.tensile_energy - d.stored_energy).abs() <= 1e-12 * d.stored_energy, "{d:?}");
+    for (stretch, shear, h) in [(1.002f64, 1e-3, 1e-6), (0.99, 2e-3, 1e-6), (1.01, 0.05, 1e-8), (0.97, 0.1, 1e-8)] {
+        let mut f = Matrix3::from_diagonal(&nalgebra::Vector3::new(stretch, 1.0 / stretch.sqrt(), 1.0));
+        f[(0, 2)] = shear;
+        let (spectral, _) = failures_at("spectral", &f, h);
+        let (amor, _) = failures_at("tensile", &f, h);
+        assert!(spectral.tensile_energy <= amor.tensile_energy * (1.0 + 1e-12), "{f}: {spectral:?} {amor:?}");
+        assert!(spectral.tensile_energy > 0.0, "{f}: a stretch or shear has positive strains");
+    }
+}

@@ -137,6 +137,17 @@ fn griffith_plate_cracks_at_the_griffith_stress_with_the_tensile_energy() {
     assert!(error.abs() < 0.15, "{stress:e} Pa vs Griffith {:e} Pa", griffith_stress());
 }
 
+/// The spectral split (`fracture.energy = "spectral"`: the energy of the positive principal
+/// elastic strains) leaves out the compressive principal strains of the tip field, and the
+/// plate still cracks within 15% of Griffith (measured +0.6%; the tensile energy -1.1%).
+#[test]
+fn griffith_plate_cracks_at_the_griffith_stress_with_the_spectral_split() {
+    let stress = griffith_initiation_stress("coarse", &["fracture.energy=\"spectral\""]);
+    let error = stress / griffith_stress() - 1.0;
+    println!("spectral split: crack starts at {stress:.4e} Pa ({:+.1}%)", 100.0 * error);
+    assert!(error.abs() < 0.15, "{stress:e} Pa vs Griffith {:e} Pa", griffith_stress());
+}
+
 /// Griffith: the pre-cracked plate starts to crack at a remote stress within 15% of
 /// sqrt(E' Gc / (pi a)) / sqrt(sec(pi a / 2W)), at two refinements (h = 1 and 0.5 mm, eps = 2h),
 /// with the error shrinking under refinement (measured -1.1% and -0.3%; the `finest` level,

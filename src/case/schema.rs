@@ -423,6 +423,10 @@ pub enum FractureEnergy {
     /// only (`variational::Update::tensile_energy`).
     #[serde(rename = "tensile")]
     Tensile,
+    /// The energy of the positive principal elastic strains (the spectral split:
+    /// `variational::CrackSplit::Spectral`): none under a triaxial compression.
+    #[serde(rename = "spectral")]
+    Spectral,
 }
 
 #[derive(Clone, Debug, Default, Deserialize, PartialEq)]

@@ -232,7 +232,8 @@ pub fn material_path(
     if !to.is_finite() || to == 0.0 {
         bail!("--to must be a non-zero finite strain, got {to}");
     }
-    let model = crate::physics::materials::build(card)
+    let split = crate::physics::materials::crack_split(loaded.case.fracture.energy);
+    let model = crate::physics::materials::build(card, split)
         .map_err(|e| anyhow::anyhow!("{}: material `{material}`: {e}", loaded.path.display()))?;
     let temperature = card.reference_temperature.unwrap_or(298.0);
     let points = drive(model.as_ref(), load, model.initial_state(temperature), strain_rate, to, increments, adiabatic)

@@ -87,9 +87,10 @@ impl Simulation {
     pub fn new(loaded: &LoadedCase) -> Result<Self, anyhow::Error> {
         let case = &loaded.case;
         let mut materials = Vec::new();
+        let split = crate::physics::materials::crack_split(case.fracture.energy);
         for (i, card) in case.materials.iter().enumerate() {
             materials.push(
-                crate::physics::materials::build(card)
+                crate::physics::materials::build(card, split)
                     .map_err(|r| setup_error(loaded, format!("materials[{i}]"), r))?,
             );
         }

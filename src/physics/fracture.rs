@@ -175,7 +175,7 @@ impl Eigenerosion {
         }
         match self.energy {
             FractureEnergy::Free => points.stored_energy[q],
-            FractureEnergy::Tensile => points.tensile_energy[q],
+            FractureEnergy::Tensile | FractureEnergy::Spectral => points.tensile_energy[q],
             FractureEnergy::FreePlusDissipated => points.stored_energy[q] + points.dissipated_energy[q],
         }
     }

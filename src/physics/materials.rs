@@ -1,21 +1,39 @@
 //! Material cards of the case file turned into `variational` constitutive models.
 
 use crate::case::{MaterialCard, MaterialModel, UpdateRoute};
-use variational::{Hencky, J2Parameters, J2Thermoviscoplastic, Material, MieGruneisen, NeoHookean};
+use variational::{CrackSplit, Hencky, J2Parameters, J2Thermoviscoplastic, Material, MieGruneisen, NeoHookean};
 
 /// The constitutive model of a material card, or why it cannot be built (the card was
-/// validated: the J2 keys are present).
-pub fn build(card: &MaterialCard) -> Result<Box<dyn Material>, String> {
+/// validated: the J2 keys are present), reporting the crack-driving energy of `crack_split`.
+pub fn build(card: &MaterialCard, crack_split: CrackSplit) -> Result<Box<dyn Material>, String> {
     let built: Box<dyn Material> = match card.model {
         MaterialModel::Hencky => {
-            Box::new(Hencky::new(card.density, card.youngs_modulus, card.poisson_ratio).map_err(|e| e.to_string())?)
+            let mut m =
+                Hencky::new(card.density, card.youngs_modulus, card.poisson_ratio).map_err(|e| e.to_string())?;
+            m.crack_split = crack_split;
+            Box::new(m)
         }
         MaterialModel::NeoHookean => {
-            Box::new(NeoHookean::new(card.density, card.youngs_modulus, card.poisson_ratio).map_err(|e| e.to_string())?)
+            let mut m =
+                NeoHookean::new(card.density, card.youngs_modulus, card.poisson_ratio).map_err(|e| e.to_string())?;
+            m.crack_split = crack_split;
+            Box::new(m)
         }
-        MaterialModel::J2Thermoviscoplastic => Box::new(j2(card)?),
+        MaterialModel::J2Thermoviscoplastic => {
+            let mut m = j2(card)?;
+            m.crack_split = crack_split;
+            Box::new(m)
+        }
     };
     Ok(built)
+}
+
+/// The materials' crack-driving split that a case's fracture energy reads.
+pub fn crack_split(energy: crate::case::FractureEnergy) -> CrackSplit {
+    match energy {
+        crate::case::FractureEnergy::Spectral => CrackSplit::Spectral,
+        _ => CrackSplit::VolumetricDeviatoric,
+    }
 }
 
 /// The J2 thermo-viscoplastic model of a card.

@@ -44,19 +44,50 @@ impl ElasticModuli {
     }
 }
 
+/// Which part of the stored energy can open a crack ([`Update::tensile_energy`], read by
+/// eigenerosion's `energy = "tensile"` and `"spectral"`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CrackSplit {
+    /// The deviatoric energy plus the volumetric energy of a dilatation (Amor, Marigo &
+    /// Maurini, J. Mech. Phys. Solids 57, 1209-1229, 2009): a compressed point still has its
+    /// whole deviatoric energy to crack with.
+    #[default]
+    VolumetricDeviatoric,
+    /// The energy of the positive principal (elastic, logarithmic) strains,
+    /// `lambda/2 <tr e>_+^2 + mu sum_i <e_i>_+^2` (Miehe, Welschinger & Hofacker, Int. J.
+    /// Numer. Meth. Engng 83, 1273-1311, 2010), the volumetric energy of a dilatation taken
+    /// from the material (its equation of state, if any): nothing under a triaxial
+    /// compression, half the deviatoric energy in pure shear.
+    Spectral,
+}
+
+/// The spectral split's crack-driving energy ([`CrackSplit::Spectral`]) of principal log
+/// strains `e` with shear modulus `mu`: `W_vol + mu (sum_i <e_i>_+^2 - <tr e>_+^2 / 3)`, where
+/// `dilatation_energy` is the volumetric energy `W_vol` of a dilatation (zero in compression).
+/// With `W_vol = K/2 <tr e>_+^2` this is Miehe's `lambda/2 <tr e>_+^2 + mu sum <e_i>_+^2`; the
+/// form lets an equation of state supply `W_vol`. The bracket is never negative.
+pub fn spectral_tensile_energy(e: &Vector3<f64>, mu: f64, dilatation_energy: f64) -> f64 {
+    let theta = e.sum().max(0.0);
+    let positive: f64 = e.iter().map(|ei| ei.max(0.0).powi(2)).sum();
+    dilatation_energy + mu * (positive - theta * theta / 3.0).max(0.0)
+}
+
 /// Hencky elasticity: `W = mu |dev e|^2 + K/2 (tr e)^2` with `e = log V`; the Kirchhoff
 /// stress is `tau = 2 mu dev e + K tr(e) I` and `P = tau F^{-T}`.
 #[derive(Clone, Debug)]
 pub struct Hencky {
     pub density: f64,
     pub moduli: ElasticModuli,
+    /// The crack-driving part of the energy it reports.
+    pub crack_split: CrackSplit,
 }
 
 impl Hencky {
     /// A Hencky solid; every parameter is checked and named in the error.
     pub fn new(density: f64, youngs_modulus: f64, poisson_ratio: f64) -> Result<Self, MaterialError> {
         require_positive("density", density)?;
-        Ok(Self { density, moduli: ElasticModuli::from_young_poisson(youngs_modulus, poisson_ratio)? })
+        let moduli = ElasticModuli::from_young_poisson(youngs_modulus, poisson_ratio)?;
+        Ok(Self { density, moduli, crack_split: CrackSplit::default() })
     }
 
     /// Principal Kirchhoff stresses and strain energy for principal log strains `e`.
@@ -68,9 +99,14 @@ impl Hencky {
         (tau, energy)
     }
 
-    /// The crack-opening part of the strain energy (see [`Update::tensile_energy`]):
-    /// `mu |dev e|^2 + K theta^2 / 2` for `theta = ln J > 0`, `mu |dev e|^2` otherwise.
+    /// The crack-opening part of the strain energy (see [`Update::tensile_energy`]): with the
+    /// volumetric-deviatoric split `mu |dev e|^2 + K theta^2 / 2` for `theta = ln J > 0`,
+    /// `mu |dev e|^2` otherwise; with the spectral split [`spectral_tensile_energy`].
     pub fn tensile_energy(&self, e: &Vector3<f64>) -> f64 {
+        if self.crack_split == CrackSplit::Spectral {
+            let theta = e.sum().max(0.0);
+            return spectral_tensile_energy(e, self.moduli.shear, 0.5 * self.moduli.bulk * theta * theta);
+        }
         let theta = e.sum();
         let dev = e.map(|ei| ei - theta / 3.0);
         let volumetric = if theta > 0.0 { 0.5 * self.moduli.bulk * theta * theta } else { 0.0 };
@@ -115,13 +151,16 @@ impl Material for Hencky {
 pub struct NeoHookean {
     pub density: f64,
     pub moduli: ElasticModuli,
+    /// The crack-driving part of the energy it reports (spectral: of the principal log strains).
+    pub crack_split: CrackSplit,
 }
 
 impl NeoHookean {
     /// A neo-Hookean solid; every parameter is checked and named in the error.
     pub fn new(density: f64, youngs_modulus: f64, poisson_ratio: f64) -> Result<Self, MaterialError> {
         require_positive("density", density)?;
-        Ok(Self { density, moduli: ElasticModuli::from_young_poisson(youngs_modulus, poisson_ratio)? })
+        let moduli = ElasticModuli::from_young_poisson(youngs_modulus, poisson_ratio)?;
+        Ok(Self { density, moduli, crack_split: CrackSplit::default() })
     }
 }
 
@@ -140,7 +179,13 @@ impl Material for NeoHookean {
         let first_piola = (f - f_inv_t) * mu + f_inv_t * (lambda * ln_j);
         let energy = 0.5 * mu * (f.norm_squared() - 3.0 - 2.0 * ln_j) + 0.5 * lambda * ln_j * ln_j;
         // The crack-opening part: all but the volumetric term lambda/2 (ln J)^2 of a compression.
-        let tensile = energy - if ln_j < 0.0 { 0.5 * lambda * ln_j * ln_j } else { 0.0 };
+        let tensile = match self.crack_split {
+            CrackSplit::VolumetricDeviatoric => energy - if ln_j < 0.0 { 0.5 * lambda * ln_j * ln_j } else { 0.0 },
+            CrackSplit::Spectral => {
+                let theta = ln_j.max(0.0);
+                spectral_tensile_energy(&log_principal_stretches(f).0, mu, 0.5 * self.moduli.bulk * theta * theta)
+            }
+        };
         // The tangent's dilatational modulus grows as lambda + 2 (mu - lambda ln J) / J^2 ... use
         // the larger of the reference and current estimates so the stable step stays safe.
         let current = (lambda + 2.0 * (mu - lambda * ln_j).max(mu)) / j;

@@ -74,6 +74,9 @@ pub struct J2Thermoviscoplastic {
     shear0: f64,
     bulk0: f64,
     pub route: UpdateRoute,
+    /// The crack-driving part of the energy it reports (spectral: of the elastic log strains,
+    /// the volumetric energy of a dilatation from the equation of state if there is one).
+    pub crack_split: crate::CrackSplit,
 }
 
 /// `g(d) = Y(T) (1 + (eps_p + d)/eps_p0)^(1/n) (1 + d/(h epsdot_0))^(1/m)` for one update.
@@ -190,7 +193,7 @@ impl J2Thermoviscoplastic {
             require_positive("eos.s", eos.s)?;
             require_positive("eos.gamma0", eos.gamma0)?;
         }
-        Ok(Self { p, shear0: moduli.shear, bulk0: moduli.bulk, route })
+        Ok(Self { p, shear0: moduli.shear, bulk0: moduli.bulk, route, crack_split: crate::CrackSplit::default() })
     }
 
     /// `theta(T) = 1 - (T - T0)/(Tm - T0)`, clamped to [0, 1].
@@ -436,7 +439,13 @@ impl J2Thermoviscoplastic {
         } else {
             0.0
         };
-        let tensile = shear * dev_e.norm_squared() + if j > 1.0 { volumetric_energy.max(0.0) } else { 0.0 };
+        let dilatation_energy = if j > 1.0 { volumetric_energy.max(0.0) } else { 0.0 };
+        let tensile = match self.crack_split {
+            crate::CrackSplit::VolumetricDeviatoric => shear * dev_e.norm_squared() + dilatation_energy,
+            crate::CrackSplit::Spectral => {
+                crate::elastic::spectral_tensile_energy(&dev_e.add_scalar(theta / 3.0), shear, dilatation_energy)
+            }
+        };
         let p_wave = volumetric_modulus.max(bulk) + 4.0 * shear / 3.0;
         if let Some(out) = tangent_out {
             // kappa = d tau_vol / d ln J.

@@ -20,7 +20,7 @@ pub mod j2;
 pub mod kinematics;
 pub mod paths;
 
-pub use elastic::{Hencky, NeoHookean};
+pub use elastic::{CrackSplit, Hencky, NeoHookean};
 pub use eos::MieGruneisen;
 pub use error::MaterialError;
 pub use j2::{J2Parameters, J2Thermoviscoplastic, UpdateRoute};
@@ -64,8 +64,9 @@ pub struct Update {
     /// The part of the stored energy that can open a crack: the deviatoric elastic energy plus
     /// the volumetric energy of a dilatation (`J > 1`); the volumetric energy of a compression
     /// is excluded, as a crack does not relieve it (the volumetric-deviatoric split of Amor,
-    /// Marigo & Maurini, J. Mech. Phys. Solids 57, 1209-1229, 2009). Eigenerosion's
-    /// `energy = "tensile"` reads it.
+    /// Marigo & Maurini, J. Mech. Phys. Solids 57, 1209-1229, 2009); or, with the material's
+    /// [`CrackSplit::Spectral`], the energy of its positive principal elastic strains.
+    /// Eigenerosion's `energy = "tensile"` and `"spectral"` read it.
     pub tensile_energy: f64,
     /// Work dissipated over the step, per unit reference volume: the plastic work, booked as
     /// dissipated energy and (its Taylor-Quinney share) as heat.
