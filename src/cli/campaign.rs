@@ -398,15 +398,21 @@ pub fn fit_recht_ipson(csv: &Path) -> Result<()> {
             );
         }
     }
-    let mut text = String::new();
-    let mut series = Vec::new();
+    let (mut text, mut series, mut skipped) = (String::new(), Vec::new(), Vec::new());
     for (g, group) in by_thickness(&records).values().enumerate() {
         let h = group[0].thickness_mm;
         // Runs that ended in a numerical failure measured nothing; unsettled ones decided nothing.
         let points: Vec<(f64, f64)> =
             group.iter().filter(|r| r.usable()).map(|r| (r.impact_speed, r.residual_velocity)).collect();
-        let (a, p, v_bl, rms) =
-            campaign::fit_recht_ipson(&points).with_context(|| format!("{}: thickness {h} mm", csv.display()))?;
+        // A thickness that cannot be fitted (a partial campaign) is reported and left out.
+        let (a, p, v_bl, rms) = match campaign::fit_recht_ipson(&points) {
+            Ok(fit) => fit,
+            Err(e) => {
+                println!("thickness {h} mm: not fitted: {e}");
+                skipped.push(format!("thickness {h} mm: {e}"));
+                continue;
+            }
+        };
         let perforating: Vec<&&RunRecord> = group.iter().filter(|r| r.perforated && r.usable()).collect();
         let a_plug = perforating.iter().map(|r| r.projectile_mass / (r.projectile_mass + r.plug_mass)).sum::<f64>()
             / perforating.len() as f64;
@@ -423,6 +429,9 @@ pub fn fit_recht_ipson(csv: &Path) -> Result<()> {
         series.push(
             Series::new(format!("{}: a={a:.3} p={p:.2} v_bl={v_bl:.0}", label(h)), curve, Draw::Line).coloured(g),
         );
+    }
+    if series.is_empty() {
+        bail!("{}: {}", csv.display(), skipped.join("; "));
     }
     let base = csv.with_extension("");
     let toml_path = PathBuf::from(format!("{}-recht-ipson.toml", base.display()));
