@@ -127,14 +127,19 @@ fn griffith_stress() -> f64 {
         / (1.0 / (std::f64::consts::PI * a / (2.0 * w)).cos()).sqrt()
 }
 
+/// The coarse Griffith plate with `fracture.energy = energy` cracks within 15% of Griffith.
+fn assert_cracks_near_griffith(energy: &str) {
+    let stress = griffith_initiation_stress("coarse", &[&format!("fracture.energy=\"{energy}\"")]);
+    let error = stress / griffith_stress() - 1.0;
+    println!("{energy} energy: crack starts at {stress:.4e} Pa ({:+.1}%)", 100.0 * error);
+    assert!(error.abs() < 0.15, "{energy}: {stress:e} Pa vs Griffith {:e} Pa", griffith_stress());
+}
+
 /// The crack-opening energy (`fracture.energy = "tensile"`, the ballistic cases' choice) is the
 /// stored energy in tension: the plate cracks within 15% of Griffith at the coarse level.
 #[test]
 fn griffith_plate_cracks_at_the_griffith_stress_with_the_tensile_energy() {
-    let stress = griffith_initiation_stress("coarse", &["fracture.energy=\"tensile\""]);
-    let error = stress / griffith_stress() - 1.0;
-    println!("tensile energy: crack starts at {stress:.4e} Pa ({:+.1}%)", 100.0 * error);
-    assert!(error.abs() < 0.15, "{stress:e} Pa vs Griffith {:e} Pa", griffith_stress());
+    assert_cracks_near_griffith("tensile");
 }
 
 /// The spectral split (`fracture.energy = "spectral"`: the energy of the positive principal
@@ -142,10 +147,7 @@ fn griffith_plate_cracks_at_the_griffith_stress_with_the_tensile_energy() {
 /// plate still cracks within 15% of Griffith (measured +0.6%; the tensile energy -1.1%).
 #[test]
 fn griffith_plate_cracks_at_the_griffith_stress_with_the_spectral_split() {
-    let stress = griffith_initiation_stress("coarse", &["fracture.energy=\"spectral\""]);
-    let error = stress / griffith_stress() - 1.0;
-    println!("spectral split: crack starts at {stress:.4e} Pa ({:+.1}%)", 100.0 * error);
-    assert!(error.abs() < 0.15, "{stress:e} Pa vs Griffith {:e} Pa", griffith_stress());
+    assert_cracks_near_griffith("spectral");
 }
 
 /// Griffith: the pre-cracked plate starts to crack at a remote stress within 15% of
