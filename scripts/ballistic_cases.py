@@ -128,11 +128,14 @@ epsilon = 0.9e-3
 # C for the 3-D ball average of a crack-tip field, 64 (1 - nu) / (3 (5 - 8 nu)) with
 # nu = 0.33 (derived in docs/CHOICES.md, not fitted).
 constant = {c:.4f}
-# The crack-opening part of the stored energy: deviatoric, and volumetric in dilatation only
-# (Amor, Marigo & Maurini, J. Mech. Phys. Solids 57, 2009): the compression under the nose
-# (the Mie-Grueneisen energy of a 3.5-5.5 GPa shock) opens no crack (docs/CHOICES.md).
-# With a fracture model, a point that reaches its melting temperature fails too.
-energy = "tensile"
+# The crack-opening part of the stored energy: that of the positive principal elastic
+# strains, with the equation of state's energy of a dilatation (spectral split: Miehe,
+# Welschinger & Hofacker, Int. J. Numer. Meth. Engng 83, 2010). Neither the shock under the
+# nose (3.5-5.5 GPa of Mie-Grueneisen energy) nor the deviatoric energy of a compressed point
+# opens a crack; the deviatoric-volumetric split ("tensile") eroded points under the sphere
+# in compression (docs/CHOICES.md). With a fracture model, a point that reaches its melting
+# temperature fails too.
+energy = "spectral"
 # Gc of Al 6061-T6 from its plane-strain fracture toughness K_IC = 29 MPa sqrt(m)
 # (ASM Handbook Vol. 2, 1990; MMPDS typical value): Gc = K_IC^2 (1 - nu^2) / E
 # = (29e6)^2 (1 - 0.33^2) / 69e9 = 1.09e4 J/m^2. The steel sphere does not fail.

@@ -38,13 +38,13 @@ $BIN fit recht-ipson "$OUT/sweep/sweep.csv" > "$OUT/sweep/fit.txt"
 # Sensitivity of the outcome to the fracture parameters (never tuned: a study, not a fit).
 # Gc x 6: the ratio of a thin sheet's essential work of fracture to its plane-strain J_IC
 # (63 against 10.6 kJ/m^2 for 1.8 mm Al 5754-H111 sheet: Abdellah et al., AIMS Materials
-# Science 10(2), 370-389, 2023); energy = free: the stored energy with the compression's
-# volumetric part, the earlier choice.
+# Science 10(2), 370-389, 2023); energy = tensile: the deviatoric-volumetric split (Amor et al.
+# 2009), the choice before the spectral one; energy = free: the whole stored energy, the first.
 for s in "Gc-x0.5:fracture.critical_energy_release_rate={\"al6061-t6\"=5.45e3}" \
          "Gc-x2:fracture.critical_energy_release_rate={\"al6061-t6\"=2.18e4}" \
          "Gc-x6:fracture.critical_energy_release_rate={\"al6061-t6\"=6.54e4}" \
          "eps-0.6mm:fracture.epsilon=0.6e-3" "eps-1.2mm:fracture.epsilon=1.2e-3" \
-         "energy-free:fracture.energy=\"free\""; do
+         "energy-tensile:fracture.energy=\"tensile\"" "energy-free:fracture.energy=\"free\""; do
   name=${s%%:*}; set_=${s#*:}
   $BIN sweep cases/ballistics/quarter-1.27mm.toml --level "$LEVEL" --speeds 400 --jobs 2 --keep-going \
     --set "$set_" --out "$OUT/sensitivity/$name" --quiet > /dev/null

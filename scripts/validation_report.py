@@ -191,9 +191,10 @@ sens = out / "sensitivity"
 if sens.exists():
     lines.append("## Sensitivity to the fracture parameters (1.27 mm)\n")
     lines.append("Each row is a sweep with one parameter changed from the case's cited values "
-                 "(Gc = 1.09e4 J/m^2, eps = 0.9 mm, energy = tensile): a study, never a fit. Gc x 6 is the ratio of "
+                 "(Gc = 1.09e4 J/m^2, eps = 0.9 mm, energy = spectral): a study, never a fit. Gc x 6 is the ratio of "
                  "a thin sheet's essential work of fracture to its plane-strain J_IC (63 against 10.6 kJ/m^2 for 1.8 mm "
-                 "Al 5754-H111 sheet, Abdellah et al. 2023); energy = free is the earlier choice.\n")
+                 "Al 5754-H111 sheet, Abdellah et al. 2023); energy = tensile (the deviatoric-volumetric split) and "
+                 "energy = free (the whole stored energy) are the earlier choices.\n")
     lines.append("| variant | v_r at 400 m/s | gauge pin (mm^2) | open area (mm^2) | plug (mg) |")
     lines.append("|---|---|---|---|---|")
     def row(name, r):
