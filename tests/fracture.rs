@@ -135,15 +135,16 @@ fn assert_cracks_near_griffith(energy: &str) {
     assert!(error.abs() < 0.15, "{energy}: {stress:e} Pa vs Griffith {:e} Pa", griffith_stress());
 }
 
-/// The crack-opening energy (`fracture.energy = "tensile"`, the ballistic cases' choice) is the
-/// stored energy in tension: the plate cracks within 15% of Griffith at the coarse level.
+/// The deviatoric-volumetric crack energy (`fracture.energy = "tensile"`, the ballistic cases'
+/// choice until the spectral split) is the stored energy in tension: the plate cracks within 15%
+/// of Griffith at the coarse level (measured -1.1%).
 #[test]
 fn griffith_plate_cracks_at_the_griffith_stress_with_the_tensile_energy() {
     assert_cracks_near_griffith("tensile");
 }
 
-/// The spectral split (`fracture.energy = "spectral"`: the energy of the positive principal
-/// elastic strains) leaves out the compressive principal strains of the tip field, and the
+/// The spectral split (`fracture.energy = "spectral"`, the ballistic cases' choice: the energy of
+/// the positive principal elastic strains) leaves out the compressive principal strains of the tip field, and the
 /// plate still cracks within 15% of Griffith (measured +0.6%; the tensile energy -1.1%).
 #[test]
 fn griffith_plate_cracks_at_the_griffith_stress_with_the_spectral_split() {
