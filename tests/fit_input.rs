@@ -67,37 +67,43 @@ fn tables_that_cannot_be_fitted_are_refused_by_name() {
     assert!(ok, "the control (three speeds, two perforating) is fitted");
 }
 
+/// The limit of the exact Recht-Ipson curve the tests' rows lie on.
+const CURVE_LIMIT: f64 = 140.0;
+
+/// 1.27 mm rows at `speeds` on an exact Recht-Ipson curve (a = 0.95, p = 2.5, v_bl = 140 m/s).
+fn curve_rows(speeds: &[f64]) -> Vec<String> {
+    let (a, p) = (0.95f64, 2.5f64);
+    let v_r = |v: f64| if v > CURVE_LIMIT { a * (v.powf(p) - CURVE_LIMIT.powf(p)).powf(1.0 / p) } else { 0.0 };
+    speeds.iter().map(|&v| row(v, v_r(v))).collect()
+}
+
+/// The fit's line for the 1.27 mm plate, and the limit it gives.
+fn fitted_limit(stdout: &str) -> (&str, f64) {
+    let line = stdout.lines().find(|l| l.starts_with("thickness 1.27 mm")).unwrap();
+    (line, line.split("v_bl = ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap())
+}
+
 /// Rows on an exact Recht-Ipson curve (a = 0.95, p = 2.5, v_bl = 140 m/s) give its limit back.
 #[test]
 fn a_table_on_a_recht_ipson_curve_gives_its_limit() {
-    let (a, p, v_bl) = (0.95f64, 2.5f64, 140.0f64);
-    let rows: Vec<String> = [100.0, 130.0, 150.0, 200.0, 250.0, 300.0, 400.0]
-        .iter()
-        .map(|&v: &f64| row(v, if v > v_bl { a * (v.powf(p) - v_bl.powf(p)).powf(1.0 / p) } else { 0.0 }))
-        .collect();
+    let rows = curve_rows(&[100.0, 130.0, 150.0, 200.0, 250.0, 300.0, 400.0]);
     let (ok, stderr, stdout, written) = fit("curve", &format!("{HEADER}\n{}\n", rows.join("\n")));
     assert!(ok, "{stderr}");
     assert!(written.iter().any(|w| w == "sweep-recht-ipson.toml"), "{written:?}");
-    let line = stdout.lines().find(|l| l.starts_with("thickness 1.27 mm")).unwrap();
-    let fitted: f64 = line.split("v_bl = ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
-    assert!((fitted - v_bl).abs() < 1.0, "{line}");
+    let (line, fitted) = fitted_limit(&stdout);
+    assert!((fitted - CURVE_LIMIT).abs() < 1.0, "{line}");
 }
 
 /// A partial campaign: the thickness with perforating runs at two speeds is fitted, the one
 /// without (every run stopped so far) is named as not fitted and left out of the table.
 #[test]
 fn a_thickness_that_cannot_be_fitted_yet_is_left_out_by_name() {
-    let (a, p, v_bl) = (0.95f64, 2.5f64, 140.0f64);
-    let mut rows: Vec<String> = [100.0, 150.0, 200.0, 300.0, 400.0]
-        .iter()
-        .map(|&v: &f64| row(v, if v > v_bl { a * (v.powf(p) - v_bl.powf(p)).powf(1.0 / p) } else { 0.0 }))
-        .collect();
+    let mut rows = curve_rows(&[100.0, 150.0, 200.0, 300.0, 400.0]);
     rows.extend([100.0, 150.0].iter().map(|&v| row(v, 0.0).replacen("1.27,", "1.6,", 1)));
     let (ok, stderr, stdout, written) = fit("partial", &format!("{HEADER}\n{}\n", rows.join("\n")));
     assert!(ok, "{stderr}");
     assert!(stdout.contains("thickness 1.6 mm: not fitted") && stdout.contains("two speeds at least"), "{stdout}");
-    let line = stdout.lines().find(|l| l.starts_with("thickness 1.27 mm")).unwrap();
-    let fitted: f64 = line.split("v_bl = ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
-    assert!((fitted - v_bl).abs() < 1.0, "{line}");
+    let (line, fitted) = fitted_limit(&stdout);
+    assert!((fitted - CURVE_LIMIT).abs() < 1.0, "{line}");
     assert!(written.iter().any(|w| w == "sweep-recht-ipson.toml"), "{written:?}");
 }

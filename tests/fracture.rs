@@ -144,8 +144,9 @@ fn griffith_plate_cracks_at_the_griffith_stress_with_the_tensile_energy() {
 }
 
 /// The spectral split (`fracture.energy = "spectral"`, the ballistic cases' choice: the energy of
-/// the positive principal elastic strains) leaves out the compressive principal strains of the tip field, and the
-/// plate still cracks within 15% of Griffith (measured +0.6%; the tensile energy -1.1%).
+/// the positive principal elastic strains) leaves out the compressive principal strains of the
+/// tip field, and the plate still cracks within 15% of Griffith (measured +0.6%; the tensile
+/// energy -1.1%).
 #[test]
 fn griffith_plate_cracks_at_the_griffith_stress_with_the_spectral_split() {
     assert_cracks_near_griffith("spectral");
