@@ -206,3 +206,64 @@ fn a_point_thinner_than_its_nodes_resolve_fails_and_keeps_the_step() {
         sim.peak_added_mass[0] / block_mass
     );
 }
+
+/// The block of `CRACKED_BLOCK` without its crack, its face x = 8 mm clamped and its face
+/// z = 6 mm held in z (simply supported), or free.
+fn supported_block(supported: bool) -> Simulation {
+    let mut text =
+        CRACKED_BLOCK.replace("initially_failed = { min = [0.0, 0.0, 3e-3], max = [8e-3, 8e-3, 4e-3] }\n", "");
+    if supported {
+        text += "\n[[boundary]]\nbody = \"block\"\nwhere = { x_max = 8e-3 }\nfix = [\"x\", \"y\", \"z\"]\n";
+        text += "\n[[boundary]]\nbody = \"block\"\nwhere = { z_max = 6e-3 }\nfix = [\"z\"]\n";
+    }
+    let case =
+        LoadedCase::from_text(text, PathBuf::from("supported-block.toml"), PathBuf::from("."), None, &[]).unwrap();
+    Simulation::new(&case).unwrap()
+}
+
+/// A held component has no dynamics, so the nodal (Gershgorin) bound counts only a node's
+/// free ones: the row sums of free nodes are those of the free block (to the bit), a node held
+/// in every component has none, and one held in z alone has `2 s R_a <= R_a,held <= R_a`
+/// (`s = mu / (lambda + 2 mu)` = 2/7 at Poisson's 0.3) against its free row sum `R_a`.
+#[test]
+fn held_components_leave_the_nodal_bound() {
+    let (free, supported) = (supported_block(false), supported_block(true));
+    let (r_free, r_held) = (free.nodal_stiffness(), supported.nodal_stiffness());
+    let s = 0.4 / 1.4;
+    let (mut clamped, mut simply_supported) = (0, 0);
+    for (a, x) in supported.nodes.position.iter().enumerate() {
+        let (on_clamp, on_support) = ((x.x - 8e-3).abs() < 1e-9, (x.z - 6e-3).abs() < 1e-9);
+        if on_clamp {
+            assert_eq!(r_held[a], 0.0, "clamped node {a}");
+            clamped += 1;
+        } else if on_support {
+            assert!(r_held[a] <= r_free[a] * (1.0 + 1e-12), "node {a}: {:e} > {:e}", r_held[a], r_free[a]);
+            assert!(
+                r_held[a] >= 2.0 * s * r_free[a] * (1.0 - 1e-12),
+                "node {a}: {:e} < 2 s {:e}",
+                r_held[a],
+                r_free[a]
+            );
+            simply_supported += 1;
+        } else {
+            assert_eq!(r_held[a], r_free[a], "free node {a}");
+        }
+    }
+    assert!(clamped > 0 && simply_supported > 0, "{clamped} clamped and {simply_supported} supported nodes");
+}
+
+/// A clamped node the material has left (its lumped mass cut to a thousandth, as at the top
+/// edge of the campaign's clamped plates, where the material moved away from the held nodes)
+/// neither cuts the step nor takes a kick mass: before 2026-12-22 it took the step to
+/// `NODAL_STEP_FLOOR` of the `cfl` step and a kick mass of about 1e-3 of the block's.
+#[test]
+fn a_light_clamped_node_neither_cuts_the_step_nor_takes_a_kick_mass() {
+    let mut sim = supported_block(true);
+    let before = sim.step_size().unwrap().h;
+    let a = sim.nodes.position.iter().position(|x| (x.x - 8e-3).abs() < 1e-9 && x.y > 1e-3 && x.z > 1e-3).unwrap();
+    sim.nodes.mass[a] *= 1e-3;
+    let size = sim.step_size().unwrap();
+    assert_eq!(size.h, before, "the step");
+    assert_eq!(size.mass_scaled_nodes, 0);
+    assert_eq!(size.added_mass, vec![0.0]);
+}

@@ -4,7 +4,9 @@
 
 use crate::action::interpolation::ILL_CONDITIONED_GRADIENT_SUM;
 use crate::case::TimeStepRule;
+use crate::physics::boundary::Constraint;
 use crate::simulation::{Simulation, SolverError};
+use nalgebra::{Vector3, Vector4};
 use rayon::prelude::*;
 
 /// A step below this fraction of the end time is a collapse (the run could not finish).
@@ -62,12 +64,66 @@ impl Simulation {
     /// The Gershgorin row sums of the stiffness at the nodes, `R_a = sum_p m_p c_p^2
     /// |grad N_a(x_p)| S_p` with `S_p = sum_b |grad N_b(x_p)|`: `omega_max^2 <= max_a R_a / m_a`,
     /// and central differences are stable at node `a` for `h <= 2 sqrt(m_a / R_a)`.
+    ///
+    /// A node with held components (fixed, or normal to an axis-aligned symmetry plane) moves
+    /// only along the others. The rows of component `i` of the isotropic elastic stiffness,
+    /// `K_{ai,bj} = sum_p V_p (lambda d_i N_a d_j N_b + mu d_j N_a d_i N_b + mu delta_ij
+    /// grad N_a . grad N_b)`, sum (with the Euclidean norms of the estimate above) to at most
+    /// `R_{a,i} = sum_p m_p c_p^2 S_p ((1 - 2 s_p) |d_i N_a| + 2 s_p |grad N_a|)`, `s_p = mu /
+    /// (rho c^2)` of the point's material (whose largest over `i` is `R_a`); such a node's row
+    /// sum is the largest over its free components, and 0 for a node held in all three (it
+    /// has no dynamics: it never sets the step nor needs a kick mass) **(ours)**. Measured on
+    /// the coarse 0.8 mm plate at 170 m/s: the nodes that needed kick masses late in the run
+    /// were the top-face nodes of the clamped edge (held in x, y and z) and of the simply
+    /// supported one (held in z), which the material had partly left.
     pub fn nodal_stiffness(&self) -> Vec<f64> {
         let p = &self.points;
         let shape = &self.shape;
         let norms = shape.gradient_norms();
         let row_sum = self.gradient_row_sums(&norms);
-        shape.scatter(self.nodes.len(), |i, k| p.mass[i] * p.wave_speed[i] * p.wave_speed[i] * norms[k] * row_sum[i])
+        let stiffness = |i: usize, k: usize| p.mass[i] * p.wave_speed[i] * p.wave_speed[i] * norms[k] * row_sum[i];
+        let held = self.held_components();
+        if !held.iter().flatten().any(|&h| h) {
+            return shape.scatter(self.nodes.len(), stiffness);
+        }
+        let fraction: Vec<f64> = self.materials.iter().map(|m| m.reference_shear_fraction().clamp(0.0, 0.5)).collect();
+        let pair_node = &shape.neighbourhoods.pair_node;
+        let rows = shape.scatter(self.nodes.len(), |i, k| {
+            let r = stiffness(i, k);
+            let a = pair_node[k] as usize;
+            if held[a].iter().any(|&h| h) {
+                let s = fraction[p.material[i] as usize];
+                let g = shape.gradient[k].abs() * (1.0 - 2.0 * s) + Vector3::repeat(2.0 * s * norms[k]);
+                let per_norm = if norms[k] > 0.0 { r / norms[k] } else { 0.0 };
+                Vector4::new(r, g.x * per_norm, g.y * per_norm, g.z * per_norm)
+            } else {
+                Vector4::new(r, 0.0, 0.0, 0.0)
+            }
+        });
+        rows.iter()
+            .zip(&held)
+            .map(|(r, h)| {
+                if h.iter().any(|&x| x) {
+                    (0..3).filter(|&i| !h[i]).map(|i| r[1 + i]).fold(0.0, f64::max)
+                } else {
+                    r[0]
+                }
+            })
+            .collect()
+    }
+
+    /// Per node, the components its boundary conditions hold: fixed ones, and the normal of
+    /// an axis-aligned symmetry plane (a skew plane holds no single component).
+    fn held_components(&self) -> Vec<[bool; 3]> {
+        let mut held = self.constraints.fixed_components(self.nodes.len());
+        for (&a, c) in self.constraints.node.iter().zip(&self.constraints.constraint) {
+            if let Constraint::Symmetry(n) = c {
+                if let Some(i) = (0..3).find(|&i| (n[i].abs() - 1.0).abs() < 1e-12) {
+                    held[a as usize][i] = true;
+                }
+            }
+        }
+        held
     }
 
     /// `S_p = sum_b |grad N_b(x_p)|` of the unfailed material points (0 for failed ones), from

@@ -143,6 +143,10 @@ impl Material for Hencky {
     fn reference_wave_speed(&self, _temperature: f64) -> f64 {
         (self.moduli.p_wave() / self.density).sqrt()
     }
+
+    fn reference_shear_fraction(&self) -> f64 {
+        self.moduli.shear / self.moduli.p_wave()
+    }
 }
 
 /// Compressible neo-Hookean solid: `W = mu/2 (tr C - 3 - 2 ln J) + lambda/2 (ln J)^2`,
@@ -205,6 +209,10 @@ impl Material for NeoHookean {
 
     fn reference_wave_speed(&self, _temperature: f64) -> f64 {
         (self.moduli.p_wave() / self.density).sqrt()
+    }
+
+    fn reference_shear_fraction(&self) -> f64 {
+        self.moduli.shear / self.moduli.p_wave()
     }
 
     /// `dP_iJ/dF_kL = mu d_ik d_JL + (mu - lambda ln J) F^-1_Jk F^-1_Li + lambda F^-1_Ji F^-1_Lk`.

@@ -597,4 +597,9 @@ impl Material for J2Thermoviscoplastic {
         let bulk = self.p.eos.map(|e| self.p.density * e.c0 * e.c0).unwrap_or(bulk);
         ((bulk + 4.0 * shear / 3.0) / self.p.density).sqrt()
     }
+
+    fn reference_shear_fraction(&self) -> f64 {
+        let bulk = self.p.eos.map(|e| self.p.density * e.c0 * e.c0).unwrap_or(self.bulk0);
+        self.shear0 / (bulk + 4.0 * self.shear0 / 3.0)
+    }
 }

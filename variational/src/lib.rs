@@ -122,6 +122,13 @@ pub trait Material: Send + Sync + std::fmt::Debug {
     /// Dilatational wave speed in the undeformed state at temperature `T`.
     fn reference_wave_speed(&self, temperature: f64) -> f64;
 
+    /// The shear modulus over the dilatational one, `mu / (rho c^2)`, of the undeformed,
+    /// unsoftened material (its largest value: thermal softening lowers it). The default,
+    /// 1/2, is the largest a non-negative Poisson ratio gives.
+    fn reference_shear_fraction(&self) -> f64 {
+        0.5
+    }
+
     /// The temperature at which the model has no strength left (K), if it has one.
     fn melting_temperature(&self) -> Option<f64> {
         None

@@ -491,3 +491,22 @@ fn the_frozen_response_holds_the_internal_variables() {
     assert!(frozen.stored_energy > update.stored_energy, "the trial stores more than the return");
     assert!(frozen.cauchy.norm() > update.cauchy.norm());
 }
+
+/// The shear fraction `mu / (rho c^2)` the nodal step bound uses: `(1 - 2 nu) / (2 (1 - nu))`
+/// without an EOS (0.254 at aluminium's Poisson ratio 0.33), and `mu / (rho c0^2 + 4 mu / 3)`
+/// with the Mie-Grueneisen bulk modulus `rho c0^2` (0.239 with METHOD 2's c0 = 5240 m/s), to
+/// 1e-12; consistent with the reference wave speed `c^2 = mu / (s rho)`.
+#[test]
+fn the_shear_fraction_is_the_shear_over_the_dilatational_modulus() {
+    let nu: f64 = 0.33;
+    let m = model(aluminium());
+    assert!((m.reference_shear_fraction() - (1.0 - 2.0 * nu) / (2.0 * (1.0 - nu))).abs() < 1e-12);
+    let mut p = aluminium();
+    p.eos = Some(MieGruneisen { c0: 5240.0, s: 1.40, gamma0: 1.97 });
+    let m = model(p);
+    let shear = 69e9 / (2.0 * (1.0 + nu));
+    let expected = shear / (2700.0 * 5240.0_f64.powi(2) + 4.0 * shear / 3.0);
+    assert!((m.reference_shear_fraction() - expected).abs() < 1e-12, "{}", m.reference_shear_fraction());
+    let c = m.reference_wave_speed(298.0);
+    assert!((shear / (expected * 2700.0) / (c * c) - 1.0).abs() < 1e-12);
+}
