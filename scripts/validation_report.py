@@ -25,6 +25,19 @@ def energy_error(directory):
     return "-" if t is None else f"{100 * t['relative_energy_error']:.1f}%"
 
 
+def peak_added_mass(directories):
+    """The largest peak added mass of any body of the runs, as a fraction of that body's mass,
+    and the run it came from (None without summaries)."""
+    worst = None
+    for d in directories:
+        t = run_summary(d)
+        for body in (t or {}).get("bodies", {}).values():
+            f = body.get("peak_added_mass_fraction", 0.0)
+            if worst is None or f > worst[0]:
+                worst = (f, d)
+    return worst
+
+
 def outcome(directory, perforated):
     """The run's verdict (perforated, stopped, undecided at the end time, ...)."""
     t = run_summary(directory)
@@ -111,6 +124,11 @@ if sweep.exists():
                  "`-` for runs made before it was measured); open area: the whole uncovered area connected to the axis. "
                  "Wall times were measured with other campaign runs sharing the two cores.")
     lines.append("")
+    worst = peak_added_mass(r["directory"] for r in csv.DictReader(sweep.open()))
+    if worst is not None:
+        lines.append(f"Kick masses (the explicit step's selective mass scaling, #18): the largest mass any run added "
+                     f"at a step is {worst[0]:.1e} of its body's (`{Path(worst[1]).name}` of "
+                     f"`{Path(worst[1]).parent.name}`; the bound is 1e-4).\n")
     lines.append(figure(out / "sweep" / "residual-velocity.png", "residual-velocity.png"))
     lines.append(figure(out / "sweep" / "perforation-area.png", "perforation-area.png"))
     fit = out / "sweep" / "fit.txt"
