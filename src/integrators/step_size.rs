@@ -6,7 +6,7 @@ use crate::action::interpolation::ILL_CONDITIONED_GRADIENT_SUM;
 use crate::case::TimeStepRule;
 use crate::physics::boundary::Constraint;
 use crate::simulation::{Simulation, SolverError};
-use nalgebra::{Vector3, Vector4};
+use nalgebra::Vector3;
 use rayon::prelude::*;
 
 /// A step below this fraction of the end time is a collapse (the run could not finish).
@@ -86,30 +86,42 @@ impl Simulation {
         if !held.iter().flatten().any(|&h| h) {
             return shape.scatter(self.nodes.len(), stiffness);
         }
+        // The free components' rows of the held nodes, summed as `scatter` sums (by fixed
+        // chunks of points, each from zero, then the chunks in order) over the few points that
+        // reach a held node.
         let fraction: Vec<f64> = self.materials.iter().map(|m| m.reference_shear_fraction().clamp(0.0, 0.5)).collect();
-        let pair_node = &shape.neighbourhoods.pair_node;
-        let rows = shape.scatter(self.nodes.len(), |i, k| {
-            let r = stiffness(i, k);
-            let a = pair_node[k] as usize;
-            if held[a].iter().any(|&h| h) {
+        let held_any: Vec<bool> = held.iter().map(|h| h.iter().any(|&x| x)).collect();
+        let h = &shape.neighbourhoods;
+        let reaching: Vec<usize> =
+            (0..p.len()).into_par_iter().filter(|&i| h.nodes_of(i).iter().any(|&a| held_any[a as usize])).collect();
+        let n = self.nodes.len();
+        let (mut free, mut chunk_sum, mut touched) = (vec![Vector3::zeros(); n], vec![Vector3::zeros(); n], Vec::new());
+        let mut next = reaching.iter().peekable();
+        for chunk in &h.chunks {
+            while let Some(&i) = next.next_if(|&&i| i < chunk.points.end) {
                 let s = fraction[p.material[i] as usize];
-                let g = shape.gradient[k].abs() * (1.0 - 2.0 * s) + Vector3::repeat(2.0 * s * norms[k]);
-                let per_norm = if norms[k] > 0.0 { r / norms[k] } else { 0.0 };
-                Vector4::new(r, g.x * per_norm, g.y * per_norm, g.z * per_norm)
-            } else {
-                Vector4::new(r, 0.0, 0.0, 0.0)
-            }
-        });
-        rows.iter()
-            .zip(&held)
-            .map(|(r, h)| {
-                if h.iter().any(|&x| x) {
-                    (0..3).filter(|&i| !h[i]).map(|i| r[1 + i]).fold(0.0, f64::max)
-                } else {
-                    r[0]
+                for k in h.pairs(i) {
+                    let a = h.pair_node[k] as usize;
+                    if held_any[a] {
+                        let per_norm = if norms[k] > 0.0 { stiffness(i, k) / norms[k] } else { 0.0 };
+                        let g = shape.gradient[k].abs() * (1.0 - 2.0 * s) + Vector3::repeat(2.0 * s * norms[k]);
+                        if chunk_sum[a] == Vector3::zeros() {
+                            touched.push(a);
+                        }
+                        chunk_sum[a] += g * per_norm;
+                    }
                 }
-            })
-            .collect()
+            }
+            for a in touched.drain(..) {
+                free[a] += chunk_sum[a];
+                chunk_sum[a] = Vector3::zeros();
+            }
+        }
+        let mut rows = shape.scatter(n, stiffness);
+        for a in (0..n).filter(|&a| held_any[a]) {
+            rows[a] = (0..3).filter(|&i| !held[a][i]).map(|i| free[a][i]).fold(0.0, f64::max);
+        }
+        rows
     }
 
     /// Per node, the components its boundary conditions hold: fixed ones, and the normal of
