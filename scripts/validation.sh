@@ -30,10 +30,12 @@ mkdir -p "$OUT/sweep" "$OUT/ballistic-limit" "$OUT/convergence" "$OUT/sensitivit
 $BIN ballistic-limit cases/ballistics/quarter-1.27mm.toml --level "$LEVEL" --thickness 0.8,1.0,1.27,1.6 \
   --range 100:400 --tolerance 5 --jobs 2 --keep-going --out "$OUT/ballistic-limit" --quiet > "$OUT/ballistic-limit/limit.txt"
 # Residual velocity and perforation area over the campaign's speeds, four thicknesses, and four
-# speeds within 30 m/s above each limit (where the Recht-Ipson curve is steepest).
+# speeds within 30 m/s above each limit (where the Recht-Ipson curve is steepest). A speed the
+# bisection already ran (100, 250 and 400 m/s, the fastest that did not perforate) is its run,
+# taken from it (--reuse), not run again.
 $BIN sweep cases/ballistics/quarter-1.27mm.toml --level "$LEVEL" --speeds 100:400:50 \
   --thicknesses 0.8,1.0,1.27,1.6 --above-limits "$OUT/ballistic-limit/ballistic-limit.csv" \
-  --jobs 2 --keep-going --out "$OUT/sweep" --quiet
+  --jobs 2 --keep-going --reuse "$OUT/ballistic-limit" --out "$OUT/sweep" --quiet
 $BIN fit recht-ipson "$OUT/sweep/sweep.csv" > "$OUT/sweep/fit.txt"
 # Sensitivity of the outcome to the fracture parameters (never tuned: a study, not a fit).
 # Gc x 6: the ratio of a thin sheet's essential work of fracture to its plane-strain J_IC
@@ -54,12 +56,13 @@ done
 # The Taylor anvil.
 [ -f "$OUT/taylor/summary.toml" ] || $BIN run cases/taylor-anvil/ofhc-copper-190.toml --level "$LEVEL" --out "$OUT/taylor" --quiet
 $BIN plot "$OUT/taylor" > /dev/null
-# Convergence of the residual velocity at 300 m/s on the 1.27 mm plate (coarse campaign:
-# coarse, medium, fine; a finer campaign adds the paper level of about 5e4 points and the
-# 1.6 mm plate, last because the paper runs are the longest).
+# Convergence of the residual velocity at 300 m/s (the cases' speed) on the 1.27 mm plate
+# (coarse campaign: coarse, medium, fine; a finer campaign adds the paper level of about 5e4
+# points and the 1.6 mm plate, last because the paper runs are the longest). The campaign's
+# own level is the sweep's run at 300 m/s, taken from it.
 if [ "$LEVEL" = coarse ]; then
   $BIN convergence cases/ballistics/quarter-1.27mm.toml --levels coarse,medium,fine \
-    --set "bodies.projectile.velocity=[0,0,-300]" --keep-going --out "$OUT/convergence" --quiet > "$OUT/convergence/fit.txt"
+    --keep-going --reuse "$OUT/sweep" --out "$OUT/convergence" --quiet > "$OUT/convergence/fit.txt"
   # The fracture-scale study (eps fixed against eps = 3 spacings), its own script.
   sh scripts/fracture_scale.sh
 else
@@ -67,7 +70,7 @@ else
     dir=$OUT/convergence; [ "$h" = 1.27 ] || dir=$OUT/convergence-${h}mm
     mkdir -p "$dir"
     $BIN convergence "cases/ballistics/quarter-${h}mm.toml" --levels coarse,medium,fine,paper --jobs 2 \
-      --set "bodies.projectile.velocity=[0,0,-300]" --keep-going --out "$dir" --quiet > "$dir/fit.txt"
+      --keep-going --reuse "$OUT/sweep" --out "$dir" --quiet > "$dir/fit.txt"
   done
 fi
 python3 scripts/validation_report.py "$OUT" "$REPORT" "$LEVEL"

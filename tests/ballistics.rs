@@ -553,3 +553,39 @@ fn a_ballistic_run_is_pictured_along_and_across_the_axis() {
     assert!(message.contains("no `plastic_strain` field (add it to output.fields)"), "{message}");
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// `--reuse DIR` takes a finished run of another campaign instead of running it again when it
+/// is the same run (case file, level, overrides in order, `--keep-going`): a copy that names
+/// its source, with the source's summary to the byte. Another override is another run.
+#[test]
+fn a_sweep_takes_the_same_finished_run_from_another_campaign() {
+    let (source, into, other) = (scratch("reuse-source"), scratch("reuse-into"), scratch("reuse-other"));
+    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ballistics/quarter-0.8mm.toml");
+    let sweep = |out: &Path, speeds: &str, extra: &[&str]| {
+        otm()
+            .arg("sweep")
+            .arg(&case)
+            .args(["--level", "coarse", "--speeds", speeds, "--set", "run.end_time=1e-6", "--out"])
+            .arg(out)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let made = sweep(&source, "300", &[]);
+    assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
+    let from = source.join("quarter-0.8mm/V300");
+    let took = sweep(&into, "150,300", &["--reuse", source.to_str().unwrap()]);
+    let log = String::from_utf8_lossy(&took.stderr);
+    assert!(took.status.success(), "{log}");
+    assert_eq!(log.matches("taken, not run again").count(), 1, "{log}");
+    assert_eq!(log.matches("running").count(), 1, "only V150 runs: {log}");
+    let taken = into.join("quarter-0.8mm/V300");
+    assert_eq!(std::fs::read(taken.join("summary.toml")).unwrap(), std::fs::read(from.join("summary.toml")).unwrap());
+    assert_eq!(std::fs::read_to_string(taken.join("reused-from.txt")).unwrap().trim(), from.display().to_string());
+    let table = otm_var::ballistics::campaign::read_records(&into.join("sweep.csv")).unwrap();
+    assert_eq!(table.iter().map(|r| r.impact_speed).collect::<Vec<_>>(), [150.0, 300.0]);
+    let changed = sweep(&other, "300", &["--reuse", source.to_str().unwrap(), "--set", "fracture.epsilon=1e-3"]);
+    let log = String::from_utf8_lossy(&changed.stderr);
+    assert!(changed.status.success() && log.contains("running") && !log.contains("taken"), "{log}");
+    assert!(!other.join("quarter-0.8mm/V300/reused-from.txt").exists());
+}

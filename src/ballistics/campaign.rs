@@ -132,7 +132,7 @@ pub fn thickness_of(case: &Path) -> Option<f64> {
 }
 
 /// Options shared by the campaign commands.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct Launcher {
     /// The otm-var binary.
     pub program: PathBuf,
@@ -142,12 +142,27 @@ pub struct Launcher {
     pub quiet: bool,
     /// Rounds as Slurm array jobs instead of local child processes.
     pub slurm: Option<super::slurm::SlurmOptions>,
+    /// Campaign directories whose finished runs are taken instead of running them again
+    /// (`--reuse`).
+    pub reuse: Vec<PathBuf>,
 }
 
 impl Launcher {
     /// Run `specs` (at most `jobs` at a time), skipping finished runs and resuming interrupted
     /// ones; returns each run's record in the order given.
     pub fn run_all(&self, specs: &[RunSpec]) -> Result<Vec<RunRecord>> {
+        for spec in specs.iter().filter(|s| !self.reuse.is_empty() && !finished(s)) {
+            if let Some(from) = super::run_state::reusable(spec, self.keep_going, &self.reuse)? {
+                super::run_state::take_run(&from, &spec.directory)?;
+                if !self.quiet {
+                    eprintln!(
+                        "otm-var: {} is the finished run {}: taken, not run again",
+                        spec.directory.display(),
+                        from.display()
+                    );
+                }
+            }
+        }
         if let Some(slurm) = &self.slurm {
             return self.run_all_on_slurm(slurm, specs);
         }

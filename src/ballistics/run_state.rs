@@ -116,3 +116,69 @@ pub(super) fn finished(spec: &RunSpec) -> bool {
 pub(super) fn status_of(summary: &Path) -> Result<String> {
     Ok(read_summary(summary)?.get("status").and_then(|s| s.as_str()).unwrap_or("unknown").to_string())
 }
+
+/// A finished run in one of the `from` campaign directories (searched two levels deep, as
+/// campaigns lay out `CASE/SPEED` or `LEVEL`) that is the run `spec` asks for: the same case
+/// file, level, overrides (in order) and `--keep-going`, and done by the spec's own standard
+/// (settled, its hole watched). The first found, in the order of `from` and of the paths.
+pub(super) fn reusable(spec: &RunSpec, keep_going: bool, from: &[PathBuf]) -> Result<Option<PathBuf>> {
+    let case = std::fs::canonicalize(&spec.case).with_context(|| format!("{}: cannot read", spec.case.display()))?;
+    for root in from {
+        let mut found: Vec<PathBuf> = Vec::new();
+        for entry in std::fs::read_dir(root).with_context(|| format!("{}: cannot read", root.display()))? {
+            let first = entry?.path();
+            found.push(first.clone());
+            if first.is_dir() {
+                found.extend(std::fs::read_dir(&first)?.filter_map(|e| e.ok().map(|e| e.path())));
+            }
+        }
+        found.sort();
+        for directory in found.into_iter().filter(|d| d.join("summary.toml").is_file()) {
+            let Ok(summary) = read_summary(&directory.join("summary.toml")) else { continue };
+            let Some(run) = summary.get("run").and_then(|r| r.as_table()) else { continue };
+            let text = |key: &str| run.get(key).and_then(|v| v.as_str());
+            let same_case = text("case").and_then(|c| std::fs::canonicalize(c).ok()).is_some_and(|c| c == case);
+            let overrides: Option<Vec<&str>> =
+                run.get("overrides").and_then(|o| o.as_array()).map(|o| o.iter().filter_map(|v| v.as_str()).collect());
+            if same_case
+                && text("level") == spec.level.as_deref()
+                && overrides == Some(spec.overrides.iter().map(String::as_str).collect())
+                && run.get("keep_going").and_then(|k| k.as_bool()) == Some(keep_going)
+                && matches!(state_of(&RunSpec { directory: directory.clone(), ..spec.clone() }), Ok(RunState::Done(_)))
+            {
+                return Ok(Some(directory));
+            }
+        }
+    }
+    Ok(None)
+}
+
+/// Put a copy of the finished run `from` at `to` (hard links where the file system allows,
+/// copies elsewhere), with `reused-from.txt` naming its source. Built beside `to` and renamed
+/// into place, so that `to` never holds half a run; whatever `to` held (an unfinished run) goes.
+pub(super) fn take_run(from: &Path, to: &Path) -> Result<()> {
+    fn link_tree(from: &Path, to: &Path) -> Result<()> {
+        std::fs::create_dir_all(to).with_context(|| format!("{}: cannot create", to.display()))?;
+        for entry in std::fs::read_dir(from).with_context(|| format!("{}: cannot read", from.display()))? {
+            let (source, target) = (entry?.path(), to.to_path_buf());
+            let target = target.join(source.file_name().expect("a directory entry has a name"));
+            if source.is_dir() {
+                link_tree(&source, &target)?;
+            } else if std::fs::hard_link(&source, &target).is_err() {
+                std::fs::copy(&source, &target).with_context(|| format!("copying {}", source.display()))?;
+            }
+        }
+        Ok(())
+    }
+    let staging = to.with_extension("reusing");
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging)?;
+    }
+    link_tree(from, &staging)?;
+    std::fs::write(staging.join("reused-from.txt"), format!("{}\n", from.display()))?;
+    if to.exists() {
+        std::fs::remove_dir_all(to).with_context(|| format!("{}: cannot replace", to.display()))?;
+    }
+    std::fs::rename(&staging, to).with_context(|| format!("{}: cannot create", to.display()))?;
+    Ok(())
+}

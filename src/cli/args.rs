@@ -152,6 +152,11 @@ pub struct CampaignArgs {
     /// Pass --keep-going to every run.
     #[arg(long)]
     pub keep_going: bool,
+    /// Take a finished run of this campaign directory instead of running it again
+    /// (repeatable): one with the same case file, level, overrides and --keep-going. The copy
+    /// names its source in `reused-from.txt`.
+    #[arg(long, value_name = "DIR")]
+    pub reuse: Vec<PathBuf>,
     /// No progress lines.
     #[arg(long)]
     pub quiet: bool,

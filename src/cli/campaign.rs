@@ -45,6 +45,7 @@ fn setup(args: &CampaignArgs, command: &str) -> Result<(PathBuf, Launcher)> {
         threads_per_job,
         keep_going: args.keep_going,
         quiet: args.quiet,
+        reuse: args.reuse.clone(),
         slurm: slurm.then(|| SlurmOptions {
             campaign: out.clone(),
             partition: args.slurm_partition.clone(),
@@ -593,8 +594,7 @@ pub fn task(round: &Path, index: usize) -> Result<()> {
         jobs: 1,
         threads_per_job: r.threads,
         keep_going: r.keep_going,
-        quiet: false,
-        slurm: None,
+        ..Launcher::default()
     };
     launcher.run_one(run)
 }
