@@ -11,11 +11,10 @@
 //!
 //! The update minimises over the increment `d >= 0` (and the flow direction) the incremental
 //! potential `W_k = W^e(e^tr - d sqrt(3/2) N) + int_0^d g(eps_p + s, s/h) ds`. Radial return on the
-//! log strains reduces it to the convex scalar equation
-//! `G(d) = q^tr - 3 mu d - g(eps_p + d, d/h) = 0` (`q^tr` the trial von Mises Kirchhoff stress),
-//! solved by a Newton iteration safeguarded by the bracket `[0, q^tr / 3 mu]`. The same problem
-//! in general form (a deviatoric plastic strain increment and a second-order cone) is solved by
-//! Clarabel in [`crate::conic`]; both routes agree.
+//! log strains reduces it to the convex scalar equation `G(d) = q^tr - 3 mu d - g(eps_p + d, d/h)
+//! = 0` (`q^tr` the trial von Mises Kirchhoff stress), solved by a Newton iteration safeguarded by
+//! the bracket `[0, q^tr / 3 mu]`. The same problem in general form (a deviatoric plastic strain
+//! increment and a second-order cone) is solved by Clarabel in [`crate::conic`]; both agree.
 //!
 //! Heating is staggered: the mechanical update runs at the temperature of `t_k`, then
 //! `rho c dT = beta D` with `D` the work dissipated over the step.
@@ -26,17 +25,15 @@ use crate::error::require_positive;
 use crate::kinematics::{from_principal, jacobian};
 use crate::{InternalState, Material, MaterialError, Update};
 use nalgebra::{Matrix3, Vector3};
+use std::sync::LazyLock;
 
-/// 8-point Gauss-Legendre points and weights on [-1, 1].
-static GAUSS_4: std::sync::LazyLock<(Vec<f64>, Vec<f64>)> =
-    std::sync::LazyLock::new(|| crate::kinematics::gauss_legendre(4));
+/// 4- and 8-point Gauss-Legendre points and weights on [-1, 1] (the dissipation integral's rules).
+static GAUSS_4: LazyLock<(Vec<f64>, Vec<f64>)> = LazyLock::new(|| crate::kinematics::gauss_legendre(4));
+static GAUSS_8: LazyLock<(Vec<f64>, Vec<f64>)> = LazyLock::new(|| crate::kinematics::gauss_legendre(8));
 
 /// The dissipation integral takes its 4-point closed-form-rate rule when
 /// `eps_p + eps_p0 > SMOOTH_HARDENING_RATIO * increment` (hardening smooth over the increment).
 const SMOOTH_HARDENING_RATIO: f64 = 10.0;
-
-static GAUSS_8: std::sync::LazyLock<(Vec<f64>, Vec<f64>)> =
-    std::sync::LazyLock::new(|| crate::kinematics::gauss_legendre(8));
 
 /// Parameters of the J2 thermo-viscoplastic model (METHOD.md section 2 names).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -415,11 +412,10 @@ impl J2Thermoviscoplastic {
         let potential = self.dissipation_with(&law, state.plastic_strain, increment);
         let dissipated = law.work(increment);
         let heat = self.p.taylor_quinney * dissipated / (self.p.density * self.p.specific_heat);
-        // Heat beyond the melting temperature melts the material instead of heating it: the
-        // latent heat of fusion (aluminium 397 kJ/kg, iron 247 kJ/kg: 440-520 K of the heat
-        // capacities here) holds far more than one step's excess (at most 115 K was seen), so
-        // the temperature stops at `Tm`, where the solver fails the point. The dissipated
-        // energy is booked in full.
+        // Heat beyond the melting temperature melts the material instead of heating it: the latent
+        // heat of fusion (aluminium 397 kJ/kg, iron 247 kJ/kg: 440-520 K of the heat capacities
+        // here) holds far more than one step's excess (at most 115 K was seen), so the temperature
+        // stops at `Tm`, where the solver fails the point. The dissipated energy is booked in full.
         let melting = self.p.melting_temperature.max(temperature);
         let new_state = InternalState {
             plastic_deformation: fp_increment * state.plastic_deformation,
@@ -599,7 +595,6 @@ impl Material for J2Thermoviscoplastic {
     }
 
     fn reference_shear_fraction(&self) -> f64 {
-        let bulk = self.p.eos.map(|e| self.p.density * e.c0 * e.c0).unwrap_or(self.bulk0);
-        self.shear0 / (bulk + 4.0 * self.shear0 / 3.0)
+        self.shear0 / (self.p.density * self.reference_wave_speed(self.p.reference_temperature).powi(2))
     }
 }
