@@ -160,8 +160,8 @@ pub(super) fn take_run(from: &Path, to: &Path) -> Result<()> {
     fn link_tree(from: &Path, to: &Path) -> Result<()> {
         std::fs::create_dir_all(to).with_context(|| format!("{}: cannot create", to.display()))?;
         for entry in std::fs::read_dir(from).with_context(|| format!("{}: cannot read", from.display()))? {
-            let (source, target) = (entry?.path(), to.to_path_buf());
-            let target = target.join(source.file_name().expect("a directory entry has a name"));
+            let source = entry?.path();
+            let target = to.join(source.file_name().expect("a directory entry has a name"));
             if source.is_dir() {
                 link_tree(&source, &target)?;
             } else if std::fs::hard_link(&source, &target).is_err() {

@@ -15,7 +15,6 @@ use crate::action::scatter::deterministic_sum;
 use crate::action::tangent::{LinearSolve, MatrixFreeTangent, TangentPattern};
 use crate::case::LinearSolver;
 use crate::diagnostics::{Stage, StageClock};
-use crate::physics::boundary::Constraint;
 use crate::physics::indenter::IndenterContact;
 use crate::simulation::Simulation;
 use nalgebra::Vector3;
@@ -131,21 +130,13 @@ impl Simulation {
     /// The dofs held by the boundary conditions (axis-aligned symmetry planes hold one
     /// component; others are not supported by the Newton mode).
     pub(crate) fn held_dofs(&self) -> Result<Vec<bool>, NewtonFailure> {
-        let mut fixed: Vec<bool> = self.constraints.fixed_components(self.nodes.len()).concat();
-        for (&a, c) in self.constraints.node.iter().zip(&self.constraints.constraint) {
-            if let Constraint::Symmetry(n) = c {
-                match (0..3).find(|&i| (n[i].abs() - 1.0).abs() < 1e-12) {
-                    Some(i) => fixed[3 * a as usize + i] = true,
-                    None => {
-                        return Err(NewtonFailure {
-                            point: None,
-                            cause: "variational mode supports symmetry planes normal to x, y or z only".into(),
-                        })
-                    }
-                }
-            }
+        if self.constraints.has_skew_symmetry() {
+            return Err(NewtonFailure {
+                point: None,
+                cause: "variational mode supports symmetry planes normal to x, y or z only".into(),
+            });
         }
-        Ok(fixed)
+        Ok(self.constraints.held_components(self.nodes.len()).concat())
     }
 
     /// What every Newton iteration of a step of size `h` shares: the quadrature point, the held

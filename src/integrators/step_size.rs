@@ -4,7 +4,6 @@
 
 use crate::action::interpolation::ILL_CONDITIONED_GRADIENT_SUM;
 use crate::case::TimeStepRule;
-use crate::physics::boundary::Constraint;
 use crate::simulation::{Simulation, SolverError};
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -82,7 +81,7 @@ impl Simulation {
         let norms = shape.gradient_norms();
         let row_sum = self.gradient_row_sums(&norms);
         let stiffness = |i: usize, k: usize| p.mass[i] * p.wave_speed[i] * p.wave_speed[i] * norms[k] * row_sum[i];
-        let held = self.held_components();
+        let held = self.constraints.held_components(self.nodes.len());
         if !held.iter().flatten().any(|&h| h) {
             return shape.scatter(self.nodes.len(), stiffness);
         }
@@ -122,20 +121,6 @@ impl Simulation {
             rows[a] = (0..3).filter(|&i| !held[a][i]).map(|i| free[a][i]).fold(0.0, f64::max);
         }
         rows
-    }
-
-    /// Per node, the components its boundary conditions hold: fixed ones, and the normal of
-    /// an axis-aligned symmetry plane (a skew plane holds no single component).
-    fn held_components(&self) -> Vec<[bool; 3]> {
-        let mut held = self.constraints.fixed_components(self.nodes.len());
-        for (&a, c) in self.constraints.node.iter().zip(&self.constraints.constraint) {
-            if let Constraint::Symmetry(n) = c {
-                if let Some(i) = (0..3).find(|&i| (n[i].abs() - 1.0).abs() < 1e-12) {
-                    held[a as usize][i] = true;
-                }
-            }
-        }
-        held
     }
 
     /// `S_p = sum_b |grad N_b(x_p)|` of the unfailed material points (0 for failed ones), from

@@ -37,6 +37,14 @@ pub struct Constraints {
     pub indenters: Vec<super::indenter::Indenter>,
 }
 
+/// The axis a symmetry plane is normal to, if it is normal to x, y or z.
+fn symmetry_axis(c: &Constraint) -> Option<usize> {
+    match c {
+        Constraint::Symmetry(n) => (0..3).find(|&i| (n[i].abs() - 1.0).abs() < 1e-12),
+        Constraint::Fixed(..) => None,
+    }
+}
+
 impl Constraints {
     /// Select the nodes of each condition on its plane within its tolerance
     /// (default: 1e-6 of the body's bounding-box diagonal).
@@ -137,6 +145,24 @@ impl Constraints {
             }
         }
         held
+    }
+
+    /// Per node, the components its conditions hold: the fixed and prescribed ones, and the
+    /// normal of an axis-aligned symmetry plane (a skew plane holds no single component; see
+    /// [`Self::has_skew_symmetry`]).
+    pub fn held_components(&self, n_nodes: usize) -> Vec<[bool; 3]> {
+        let mut held = self.fixed_components(n_nodes);
+        for (&a, c) in self.node.iter().zip(&self.constraint) {
+            if let Some(i) = symmetry_axis(c) {
+                held[a as usize][i] = true;
+            }
+        }
+        held
+    }
+
+    /// Whether a symmetry plane is normal to none of x, y and z.
+    pub fn has_skew_symmetry(&self) -> bool {
+        self.constraint.iter().any(|c| matches!(c, Constraint::Symmetry(_)) && symmetry_axis(c).is_none())
     }
 
     /// Whether any condition prescribes a non-zero velocity.

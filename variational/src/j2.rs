@@ -595,6 +595,6 @@ impl Material for J2Thermoviscoplastic {
     }
 
     fn reference_shear_fraction(&self) -> f64 {
-        self.shear0 / (self.p.density * self.reference_wave_speed(self.p.reference_temperature).powi(2))
+        self.shear0 / (self.p.eos.map(|e| self.p.density * e.c0 * e.c0).unwrap_or(self.bulk0) + 4.0 * self.shear0 / 3.0)
     }
 }
