@@ -50,6 +50,10 @@ pub struct RunControl<'a> {
     pub output_interval: f64,
     /// Simulated time between checkpoints (`None`: only on interruption).
     pub checkpoint_interval: Option<f64>,
+    /// Wall time between checkpoints as well (`--checkpoint-every`; 0: after every step): a
+    /// run killed without warning (a campaign's session ending, a node lost) resumes from the
+    /// last one. Checkpoints change no result.
+    pub checkpoint_every: Option<f64>,
     /// How the run was started (written into checkpoints).
     pub identity: RunIdentity,
     /// Set by the signal handler: checkpoint, summary, stop.
@@ -105,6 +109,7 @@ pub fn run(
         }
     };
     let first_step = sim.step;
+    let mut last_checkpoint = Instant::now();
     let checkpoint = |sim: &Simulation,
                       writer: &OutputWriter,
                       conservation: &Conservation,
@@ -158,9 +163,15 @@ pub fn run(
                     last_frame_time = sim.time;
                     next_output = next_after(sim.time, output_interval);
                 }
-                if sim.time >= next_checkpoint * (1.0 - 1e-9) {
-                    let interval = control.checkpoint_interval.expect("finite only with an interval");
-                    next_checkpoint = next_after(sim.time, interval);
+                let simulated = sim.time >= next_checkpoint * (1.0 - 1e-9);
+                let wall =
+                    control.checkpoint_every.is_some_and(|every| last_checkpoint.elapsed().as_secs_f64() >= every);
+                if simulated || wall {
+                    if simulated {
+                        let interval = control.checkpoint_interval.expect("finite only with an interval");
+                        next_checkpoint = next_after(sim.time, interval);
+                    }
+                    last_checkpoint = Instant::now();
                     let written = checkpoint(
                         sim,
                         writer,

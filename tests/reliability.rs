@@ -651,3 +651,49 @@ fn a_run_resumed_after_its_switch_to_variational_steps_is_bit_identical() {
     let b = |out: &Path| summary(out)["ballistics"]["mode_switch_time"].clone();
     assert_eq!(b(&reference), b(&killed));
 }
+
+/// A campaign killed without warning (SIGKILL to its whole process group, as when a session
+/// or a node ends) leaves its run without a summary but with the checkpoint of
+/// `--checkpoint-every`; the same campaign run again resumes that run from it instead of
+/// starting over, and the run ends as the uninterrupted one (which wrote no checkpoint): the
+/// same tables and frames to the byte.
+#[test]
+fn a_killed_campaign_resumes_its_run_from_the_wall_clock_checkpoint() {
+    use std::os::unix::process::CommandExt;
+    let (reference, killed) = (scratch("campaign-reference"), scratch("campaign-killed"));
+    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ballistics/quarter-0.8mm.toml");
+    let sweep = |out: &Path, checkpoint_every: &str| {
+        let mut c = otm();
+        c.arg("sweep").arg(&case).args(["--level", "coarse", "--speeds", "300", "--set", "run.end_time=5e-6"]);
+        c.args(["--checkpoint-every", checkpoint_every, "--out"]).arg(out);
+        c
+    };
+    // A day between checkpoints: the reference writes none.
+    let made = sweep(&reference, "86400").output().unwrap();
+    assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
+    let mut child = sweep(&killed, "0").arg("--quiet").process_group(0).spawn().unwrap();
+    let run = killed.join("quarter-0.8mm/V300");
+    wait_for(&run.join("checkpoint/state.bin"), &mut child);
+    // The whole group: the campaign and the run it started (`--` makes the negative id a group).
+    assert!(Command::new("kill").args(["-KILL", "--", &format!("-{}", child.id())]).status().unwrap().success());
+    child.wait().unwrap();
+    assert!(!summary_exists(&run), "the run was killed before its end");
+    let again = sweep(&killed, "0").output().unwrap();
+    let log = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success(), "{log}");
+    assert!(log.contains("resuming"), "{log}");
+    assert_same_run(&reference.join("quarter-0.8mm/V300"), &run);
+    assert!(!reference.join("quarter-0.8mm/V300/checkpoint/state.bin").exists());
+}
+
+/// A negative or non-finite wall interval is refused by name before anything is written.
+#[test]
+fn a_bad_checkpoint_interval_is_refused_by_name() {
+    for bad in ["-1", "NaN", "inf"] {
+        let out = scratch("bad-checkpoint-every");
+        let r = griffith_run(&out).arg(format!("--checkpoint-every={bad}")).output().unwrap();
+        let message = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success() && message.contains("--checkpoint-every"), "{bad}: {message}");
+        assert!(!out.join("history.csv").exists(), "{bad}: nothing may be written");
+    }
+}

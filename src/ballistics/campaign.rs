@@ -145,9 +145,24 @@ pub struct Launcher {
     /// Campaign directories whose finished runs are taken instead of running them again
     /// (`--reuse`).
     pub reuse: Vec<PathBuf>,
+    /// Each run also checkpoints every this many wall seconds (`--checkpoint-every`), so that
+    /// a run killed without warning resumes from its last checkpoint instead of starting again.
+    pub checkpoint_every: Option<f64>,
 }
 
 impl Launcher {
+    /// How a task of a Slurm round runs its run: as one local job would.
+    pub fn for_round(round: &super::slurm::Round) -> Self {
+        Launcher {
+            program: round.program.clone(),
+            jobs: 1,
+            threads_per_job: round.threads,
+            keep_going: round.keep_going,
+            checkpoint_every: round.checkpoint_every,
+            ..Default::default()
+        }
+    }
+
     /// Run `specs` (at most `jobs` at a time), skipping finished runs and resuming interrupted
     /// ones; returns each run's record in the order given.
     pub fn run_all(&self, specs: &[RunSpec]) -> Result<Vec<RunRecord>> {
@@ -204,6 +219,7 @@ impl Launcher {
                 program: self.program.clone(),
                 threads: self.threads_per_job,
                 keep_going: self.keep_going,
+                checkpoint_every: self.checkpoint_every,
                 runs: unfinished.iter().map(|s| (*s).clone()).collect(),
             };
             run_round(slurm, round)?;
@@ -217,7 +233,14 @@ impl Launcher {
     pub fn run_one(&self, spec: &RunSpec) -> Result<()> {
         let summary = spec.directory.join("summary.toml");
         let mut command = std::process::Command::new(&self.program);
-        let state = state_of(spec)?;
+        let state = match state_of(spec)? {
+            // Killed without a summary (a session or a node ended), after a checkpoint of
+            // this very run: resumed from it.
+            RunState::NotRun if super::run_state::killed_after_a_checkpoint(spec, self.keep_going) => {
+                RunState::Interrupted
+            }
+            state => state,
+        };
         if let RunState::Done(status) = &state {
             if !self.quiet {
                 eprintln!("otm-var: {} done ({status}), not redone", spec.directory.display());
@@ -251,6 +274,9 @@ impl Launcher {
             }
         }
         command.arg("--threads").arg(self.threads_per_job.to_string()).arg("--quiet");
+        if let Some(seconds) = self.checkpoint_every {
+            command.arg("--checkpoint-every").arg(seconds.to_string());
+        }
         if !self.quiet {
             eprintln!("otm-var: running {} ...", spec.directory.display());
         }

@@ -37,6 +37,9 @@ pub struct Round {
     pub program: PathBuf,
     pub threads: usize,
     pub keep_going: bool,
+    /// Wall seconds between each run's checkpoints (`--checkpoint-every`).
+    #[serde(default)]
+    pub checkpoint_every: Option<f64>,
     pub runs: Vec<TaskRun>,
 }
 

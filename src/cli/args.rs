@@ -83,6 +83,10 @@ pub struct RunArgs {
     /// instead of stopping; they are counted in the summary (`kept_going_failures`).
     #[arg(long)]
     pub keep_going: bool,
+    /// Also write a checkpoint every SECONDS of wall time (0: after every step), so that a
+    /// run killed without warning resumes from it; the results do not change.
+    #[arg(long, value_name = "SECONDS")]
+    pub checkpoint_every: Option<f64>,
 }
 
 /// Options of `otm-var resume`.
@@ -96,6 +100,9 @@ pub struct ResumeArgs {
     /// No progress display.
     #[arg(long)]
     pub quiet: bool,
+    /// As for `run`: a checkpoint every SECONDS of wall time as well.
+    #[arg(long, value_name = "SECONDS")]
+    pub checkpoint_every: Option<f64>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -160,6 +167,11 @@ pub struct CampaignArgs {
     /// No progress lines.
     #[arg(long)]
     pub quiet: bool,
+    /// Every run also checkpoints every SECONDS of wall time: a run killed without warning
+    /// (the session or the node ended) resumes from its last checkpoint when the campaign is
+    /// run again, instead of starting over.
+    #[arg(long, value_name = "SECONDS", default_value_t = 600.0)]
+    pub checkpoint_every: f64,
     /// Where the runs execute: `local` (child processes, --jobs at a time) or `slurm` (one
     /// `sbatch --array` job per round: the sweep is one round, the bisection one per step).
     #[arg(long, value_enum, default_value_t = SchedulerArg::Local)]

@@ -46,6 +46,7 @@ fn setup(args: &CampaignArgs, command: &str) -> Result<(PathBuf, Launcher)> {
         keep_going: args.keep_going,
         quiet: args.quiet,
         reuse: args.reuse.clone(),
+        checkpoint_every: super::checkpoint_every(Some(args.checkpoint_every))?,
         slurm: slurm.then(|| SlurmOptions {
             campaign: out.clone(),
             partition: args.slurm_partition.clone(),
@@ -589,12 +590,5 @@ pub fn task(round: &Path, index: usize) -> Result<()> {
     // Slurm signals every process of the task (at its time limit, or on scancel): the run
     // checkpoints and writes its summary; this process waits for it instead of ending first.
     let _ = ctrlc::set_handler(|| eprintln!("otm-var campaign task: signalled; waiting for the run to checkpoint"));
-    let launcher = Launcher {
-        program: r.program.clone(),
-        jobs: 1,
-        threads_per_job: r.threads,
-        keep_going: r.keep_going,
-        ..Launcher::default()
-    };
-    launcher.run_one(run)
+    Launcher::for_round(&r).run_one(run)
 }

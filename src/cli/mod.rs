@@ -124,7 +124,9 @@ pub fn run_case(args: &RunArgs) -> Result<()> {
         keep_going: args.keep_going,
     };
     let threads = args.threads.unwrap_or(loaded.case.solver.threads as usize);
-    session(&loaded, &directory, identity, None, threads, args.quiet, lock)
+    let options =
+        SessionOptions { threads, quiet: args.quiet, checkpoint_every: checkpoint_every(args.checkpoint_every)? };
+    session(&loaded, &directory, identity, None, options, lock)
 }
 
 /// `otm-var resume`: rebuild the case the run was started from, restore the checkpoint's state
@@ -140,7 +142,27 @@ pub fn resume_run(args: &ResumeArgs) -> Result<()> {
         CaseArgs { case: identity.case.clone(), overrides: identity.overrides.clone(), level: identity.level.clone() };
     let loaded = case.load_in_mode(identity.mode.as_deref()).context("reloading the run's case")?;
     let threads = args.threads.unwrap_or(loaded.case.solver.threads as usize);
-    session(&loaded, &args.directory, identity, Some(checkpoint), threads, args.quiet, lock)
+    let options =
+        SessionOptions { threads, quiet: args.quiet, checkpoint_every: checkpoint_every(args.checkpoint_every)? };
+    session(&loaded, &args.directory, identity, Some(checkpoint), options, lock)
+}
+
+/// `--checkpoint-every SECONDS`, refused unless a number of seconds >= 0.
+pub fn checkpoint_every(seconds: Option<f64>) -> Result<Option<f64>> {
+    match seconds {
+        Some(s) if !(s >= 0.0 && s.is_finite()) => {
+            anyhow::bail!("--checkpoint-every: wall seconds between checkpoints must be a finite number >= 0, not {s}")
+        }
+        s => Ok(s),
+    }
+}
+
+/// How a session runs: worker threads, progress display, wall-clock checkpoints.
+struct SessionOptions {
+    threads: usize,
+    quiet: bool,
+    /// `--checkpoint-every`: wall seconds between checkpoints.
+    checkpoint_every: Option<f64>,
 }
 
 /// One session of a run (fresh or resumed): thread pool, signal handling, progress, the run
@@ -150,8 +172,7 @@ fn session(
     directory: &std::path::Path,
     identity: crate::io::checkpoint::RunIdentity,
     resume: Option<crate::io::checkpoint::Checkpoint>,
-    threads: usize,
-    quiet: bool,
+    SessionOptions { threads, quiet, checkpoint_every }: SessionOptions,
     // Held to the end of the session.
     _lock: crate::io::OutputLock,
 ) -> Result<()> {
@@ -237,6 +258,7 @@ fn session(
         let control = driver::RunControl {
             output_interval: loaded.case.run.output_interval,
             checkpoint_interval: loaded.case.output.checkpoint_interval,
+            checkpoint_every,
             identity,
             interrupt: &interrupt,
             resume: resume_state,
