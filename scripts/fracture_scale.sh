@@ -16,8 +16,14 @@ CASE=cases/ballistics/quarter-1.27mm.toml
 for run in coarse:1.35e-3 fine:0.6e-3; do
   level=${run%%:*}; eps=${run#*:}
   dir=$OUT/fracture-scale/eps-3h-$level
-  [ -f "$dir/summary.toml" ] || $BIN run $CASE --level "$level" --set "bodies.projectile.velocity=[0,0,-300]" \
-    --set "fracture.epsilon=$eps" --keep-going --threads 1 --out "$dir" --quiet
+  # Done unless interrupted; a run killed without warning resumes from its wall-clock checkpoint.
+  if [ -f "$dir/summary.toml" ] && ! grep -q '^status = "interrupted"' "$dir/summary.toml"; then continue; fi
+  if [ -f "$dir/checkpoint/state.bin" ]; then
+    $BIN resume "$dir" --threads 1 --quiet --checkpoint-every 600
+  else
+    $BIN run $CASE --level "$level" --set "bodies.projectile.velocity=[0,0,-300]" \
+      --set "fracture.epsilon=$eps" --keep-going --threads 1 --out "$dir" --force --quiet --checkpoint-every 600
+  fi
 done
 $BIN ballistic-limit $CASE --level coarse --range 100:400 --tolerance 5 --jobs 1 --threads 1 --keep-going \
   --set "fracture.epsilon=1.35e-3" --out "$OUT/fracture-scale/limit-eps-3h-coarse" --quiet \

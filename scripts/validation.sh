@@ -54,7 +54,14 @@ done
 # Pictures of one run per thickness at 300 m/s: the sweep's own runs (measured on the plate at
 # rest; `otm-var sweep` plots every run).
 # The Taylor anvil.
-[ -f "$OUT/taylor/summary.toml" ] || $BIN run cases/taylor-anvil/ofhc-copper-190.toml --level "$LEVEL" --out "$OUT/taylor" --quiet
+# (A run killed without warning resumes from its wall-clock checkpoint, as campaign runs do.)
+if [ ! -f "$OUT/taylor/summary.toml" ] || grep -q '^status = "interrupted"' "$OUT/taylor/summary.toml"; then
+  if [ -f "$OUT/taylor/checkpoint/state.bin" ]; then
+    $BIN resume "$OUT/taylor" --quiet --checkpoint-every 600
+  else
+    $BIN run cases/taylor-anvil/ofhc-copper-190.toml --level "$LEVEL" --out "$OUT/taylor" --force --quiet --checkpoint-every 600
+  fi
+fi
 $BIN plot "$OUT/taylor" > /dev/null
 # Convergence of the residual velocity at 300 m/s (the cases' speed) on the 1.27 mm plate
 # (coarse campaign: coarse, medium, fine; a finer campaign adds the paper level of about 5e4
