@@ -108,19 +108,18 @@ fn same_level(spec: &RunSpec, summary: &toml::Table, path: &Path) -> Result<()> 
     Ok(())
 }
 
-/// Whether a spec's directory holds, without a summary, a readable checkpoint of this very run
-/// (the same case file, level, overrides in order and `--keep-going`, no `--mode`): a run
-/// killed without warning after it wrote one.
+/// Whether the directory of a spec without a summary (`RunState::NotRun`) holds a readable
+/// checkpoint of this very run (the same case file, level, overrides in order and
+/// `--keep-going`, no `--mode`; the case compared as `reusable` compares it): a run killed
+/// without warning after it wrote one.
 pub(super) fn killed_after_a_checkpoint(spec: &RunSpec, keep_going: bool) -> bool {
-    if spec.directory.join("summary.toml").exists()
-        || crate::io::checkpoint::format_of(&spec.directory) != Some(crate::io::checkpoint::FORMAT)
-    {
-        return false;
-    }
     let Ok(checkpoint) = crate::io::checkpoint::read(&spec.directory) else { return false };
     let identity = checkpoint.identity;
-    let case = std::path::absolute(&spec.case).unwrap_or_else(|_| spec.case.clone());
-    identity.case == case
+    let same_case = match (std::fs::canonicalize(&identity.case), std::fs::canonicalize(&spec.case)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    same_case
         && identity.level == spec.level
         && identity.overrides == spec.overrides
         && identity.keep_going == keep_going
