@@ -86,4 +86,6 @@ else
   done
   for pid in $pids; do wait "$pid"; done
 fi
+# The time-step study (the same 1.27 mm run at other cfl factors), its own script.
+LEVEL=$LEVEL sh scripts/time_step.sh
 python3 scripts/validation_report.py "$OUT" "$REPORT" "$LEVEL"

@@ -285,6 +285,33 @@ if scale.exists():
                          f"{float(r['ballistic_limit']):.1f} m/s"
                          + (f", eps = 0.9 mm {float(fixed['ballistic_limit']):.1f} m/s" if fixed else "") + ".\n")
 
+steps_dir = out / "time-step"
+if steps_dir.exists():
+    lines.append("## Time step (1.27 mm, 300 m/s)\n")
+    lines.append("`sh scripts/time_step.sh` (`LEVEL=... ` for another level): the same run at other `cfl` factors than "
+                 "the cases' 0.3 (on the points' spacing, the nodal Gershgorin bound below it; METHOD 4). A study of "
+                 "the method's convergence in the step, never a fit.\n")
+    lines.append("| cfl | steps | median step (ns) | v_r (m/s) | plug (mg) | gauge pin (mm^2) | open area (mm^2) | "
+                 "failed plate points | of them distorted | peak added mass | energy error |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
+    runs = {float(d.name.removeprefix("cfl-")): d for d in steps_dir.glob("cfl-*")}
+    campaign = out / "sweep" / "quarter-1.27mm" / "V300"
+    if 0.3 not in runs and campaign.exists():
+        runs[0.3] = campaign
+    for cfl, d in sorted(runs.items()):
+        t = run_summary(d)
+        if t is None or "ballistics" not in t:
+            lines.append(f"| {cfl:g} | (not run) | | | | | | | | | |")
+            continue
+        b = t["ballistics"]
+        dts = sorted(float(r["dt"]) for r in csv.DictReader((d / "history.csv").open()))
+        added = peak_added_mass([d])
+        lines.append(f"| {cfl:g}{' (campaign)' if d == campaign else ''} | {t['steps']} | {dts[len(dts) // 2] * 1e9:.1f} | "
+                     f"{b['residual_velocity']:.1f} | {b['plug_mass'] * 1e6:.1f} | {summary_hole(b)} | "
+                     f"{t['bodies']['plate']['failed_points']} | {t.get('distorted_points', 0)} | "
+                     f"{added[0] if added else 0:.1e} | {energy_error(d)} |")
+    lines.append("")
+
 taylor = out / "taylor" / "summary.toml"
 if taylor.exists():
     t = tomllib.loads(taylor.read_text())
