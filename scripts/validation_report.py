@@ -90,6 +90,15 @@ if commit.exists():
         lines.append(f"**Superseded in part**: {len(changes)} commits since `{ran}` change the solver or the "
                      "ballistic cases (`git log " + ran + "..HEAD -- src cases/ballistics variational`); "
                      "rerun `sh scripts/validation.sh` for figures of the current solver.\n")
+        # A rerun of one campaign run on a later solver: same bytes, or not.
+        rerun, own = out / "time-step" / "cfl-0.3" / "history.csv", out / "sweep" / "quarter-1.27mm" / "V300" / "history.csv"
+        stamp = out / "time-step" / "commit.txt"
+        if rerun.exists() and own.exists() and stamp.exists():
+            same = rerun.read_bytes() == own.read_bytes()
+            lines.append(f"The time-step study's cfl 0.3 run, on `{stamp.read_text().strip()}`, "
+                         + ("repeats the campaign's 1.27 mm run at 300 m/s to the byte (its whole history.csv): "
+                            "those commits did not change that run.\n" if same else
+                            "differs from the campaign's 1.27 mm run at 300 m/s (history.csv).\n"))
 expected = {"Residual velocity and perforation area": out / "sweep" / "sweep.csv",
             "Ballistic limit": out / "ballistic-limit" / "ballistic-limit.csv",
             "Convergence": out / "convergence" / "convergence.csv",
